@@ -1,0 +1,32 @@
+"""``handover profiles``: list the profiles and whether each validates."""
+
+from __future__ import annotations
+
+import json
+
+from hardware.config import ConfigError
+from hardware.profile import DEFAULT_PROFILE, list_profiles, load_profile
+
+
+def register(sub) -> None:
+    p = sub.add_parser("profiles", help="list hardware profiles and whether each validates")
+    p.add_argument("--json", action="store_true", help="one JSON object per profile")
+    p.set_defaults(func=run)
+
+
+def run(args) -> int:
+    for path in list_profiles():
+        try:
+            profile = load_profile(str(path))
+            row = {"profile": path.stem, "valid": True, "description": profile.description,
+                   "devices": {k: v["backend"] for k, v in profile.devices.items()}}
+        except ConfigError as exc:
+            row = {"profile": path.stem, "valid": False, "error": str(exc)}
+        if args.json:
+            print(json.dumps(row))
+        else:
+            mark = "ok     " if row["valid"] else "INVALID"
+            default = " (default)" if path.stem == DEFAULT_PROFILE else ""
+            detail = row.get("description") or row.get("error")
+            print(f"{mark} {path.stem}{default}: {detail}")
+    return 0

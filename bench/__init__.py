@@ -1,0 +1,43 @@
+"""Benchmarks run by ``handover bench``. Each module has ``run() -> Result``."""
+
+from __future__ import annotations
+
+import os
+import platform
+from dataclasses import dataclass, field
+
+# name -> module; a benchmark is listed when it measures something real
+BENCHES = {
+    "sim": "bench.sim",
+}
+
+
+@dataclass
+class Result:
+    bench: str
+    figures: dict[str, float | int | None] = field(default_factory=dict)
+    goals: list[dict] = field(default_factory=list)
+
+    def goal(self, figure: str, op: str, target: float) -> None:
+        """Record a goal of the issue, judged on the figure measured in this same run."""
+        value = self.figures[figure]
+        met = value is not None and (value >= target if op == ">=" else value <= target
+                                     if op == "<=" else value < target if op == "<"
+                                     else value > target)
+        self.goals.append({"figure": figure, "op": op, "target": target, "value": value,
+                           "met": bool(met)})
+
+    def as_dict(self) -> dict:
+        return {"bench": self.bench, "machine": machine(), "figures": self.figures,
+                "goals": self.goals}
+
+
+def machine() -> str:
+    return (f"{os.cpu_count()} cores, {platform.machine()}, "
+            f"Python {platform.python_version_tuple()[0]}.{platform.python_version_tuple()[1]}")
+
+
+def percentile(values, q: float) -> float:
+    import numpy as np
+
+    return float(np.percentile(np.asarray(values, dtype=float), q))

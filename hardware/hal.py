@@ -1,0 +1,129 @@
+"""The HAL a tree is set up with, and the factory that builds it from a profile.
+
+Vendor SDKs are imported only when a profile asks for their backend.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from hardware.interfaces import (
+    Arm,
+    Camera,
+    Device,
+    ForceTorqueSensor,
+    Gripper,
+    HardwareError,
+    HumanSensor,
+    SpeechInput,
+    SpeechOutput,
+)
+from hardware.profile import Profile
+
+
+@dataclass
+class HAL:
+    profile: Profile
+    arm: Arm
+    gripper: Gripper
+    ft_sensor: ForceTorqueSensor
+    camera: Camera
+    human: HumanSensor
+    wrist_camera: Camera | None = None
+    speech_in: SpeechInput | None = None
+    speech_out: SpeechOutput | None = None
+    world: object | None = None  # the MujocoWorld when the profile simulates one
+    connected: list[str] = field(default_factory=list)
+
+    def devices(self) -> dict[str, Device]:
+        names = ("arm", "gripper", "ft_sensor", "camera", "wrist_camera", "human", "speech_in",
+                 "speech_out")
+        return {n: getattr(self, n) for n in names if getattr(self, n) is not None}
+
+    def connect(self) -> None:
+        """Connect every device; on a failure, disconnect what was connected and re-raise."""
+        for name, device in self.devices().items():
+            try:
+                device.connect()
+            except HardwareError:
+                self.disconnect()
+                raise
+            self.connected.append(name)
+
+    def disconnect(self) -> None:
+        for name in reversed(self.connected):
+            try:
+                self.devices()[name].disconnect()
+            except HardwareError:
+                pass  # tearing down: the next device must still be released
+        self.connected.clear()
+        if self.world is not None:
+            self.world.close()
+
+    def now(self) -> float:
+        """Seconds on the HAL's clock: sim time with a simulated world, else monotonic."""
+        if self.world is not None:
+            return self.world.time
+        import time
+
+        return time.monotonic()
+
+    def advance(self, seconds: float) -> None:
+        """Lockstep runs: let ``seconds`` pass (sim time), else nothing to do."""
+        if self.world is not None:
+            self.world.advance(seconds)
+
+    def __enter__(self) -> HAL:
+        self.connect()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.disconnect()
+
+
+def build_hal(profile: Profile, scene=None, human=None, seed: int = 0) -> HAL:
+    """Devices for ``profile`` (not yet connected). ``scene`` and ``human`` place the objects
+    and the person in a simulated world; they default to the demo table."""
+    devices: dict[str, object] = {}
+    world = None
+    cfg = profile.devices
+    if profile.uses_mujoco():
+        from hardware.mujoco import devices as mj
+        from hardware.mujoco.human import HumanConfig
+        from hardware.mujoco.scene import DEMO_SCENE
+        from hardware.mujoco.world import MujocoWorld, WorldConfig
+
+        world = MujocoWorld(
+            WorldConfig(
+                timestep_s=profile.world["timestep_s"],
+                seed=seed,
+                max_tcp_speed_mps=profile.safety.max_tcp_speed_mps,
+                max_contact_force_n=profile.safety.max_contact_force_n,
+                ft_noise_n=cfg["ft_sensor"].get("noise_n", 0.05),
+                depth_noise_m=profile.world["depth_noise_m"],
+            ),
+            scene or DEMO_SCENE,
+            human or HumanConfig(),
+        )
+        makers = {
+            "arm": lambda c: mj.MujocoArm(world, c["stiffness_n_per_m"],
+                                          c["rotational_stiffness_nm_per_rad"]),
+            "gripper": lambda c: mj.MujocoGripper(world),
+            "ft_sensor": lambda c: mj.MujocoForceTorque(world),
+            "camera": lambda c: mj.MujocoCamera(world, c["name"], c["width"], c["height"]),
+            "wrist_camera": lambda c: mj.MujocoCamera(world, c["name"], c["width"], c["height"],
+                                                      device_name="wrist_camera"),
+            "human": lambda c: mj.MujocoHumanSensor(world),
+        }
+        for name, maker in makers.items():
+            if name in cfg and cfg[name]["backend"] == "mujoco":
+                devices[name] = maker(cfg[name])
+    if "speech_in" in cfg or "speech_out" in cfg:
+        from hardware.audio import make_speech_input, make_speech_output
+
+        clock = (lambda: world.time) if world is not None else None
+        if "speech_in" in cfg:
+            devices["speech_in"] = make_speech_input(cfg["speech_in"], clock=clock)
+        if "speech_out" in cfg:
+            devices["speech_out"] = make_speech_output(cfg["speech_out"], clock=clock)
+    return HAL(profile=profile, world=world, **devices)

@@ -1,0 +1,138 @@
+"""The simulated person: stands where the scenario says, walks when told, and takes an object
+the robot presents: after ``reach_delay_s`` the hand reaches for it, closes and pulls with up
+to ``pull_force_n`` (or never closes, when ``takes_object`` is false).
+
+The person only looks at what a person could see (the object's position and whether it is
+held still in the air within reach); it never reads the robot's internal state.
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass
+
+import numpy as np
+
+REACH_M = 0.80  # how far from the body the person's hand can reach
+HAND_SPEED_MPS = 0.6
+WALK_SPEED_MPS = 1.0
+STILL_SPEED_MPS = 0.03
+STILL_FOR_S = 0.3
+GRIP_STIFFNESS_N_PER_M = 600.0
+GRIP_DAMPING = 25.0
+PULL_BACK_M = 0.25
+PULL_SPEED_MPS = 0.15
+
+
+@dataclass(frozen=True)
+class HumanConfig:
+    position: tuple[float, float] = (0.35, 0.75)
+    takes_object: bool = True
+    pull_force_n: float = 12.0
+    reach_delay_s: float = 1.0
+
+
+class Phase(str, enum.Enum):
+    IDLE = "idle"
+    WAITING = "waiting"  # sees an object presented, waiting reach_delay
+    REACHING = "reaching"
+    HOLDING = "holding"  # hand closed on the object, pulling
+    HOVERING = "hovering"  # hand at the object but never takes it
+
+
+class SimulatedHuman:
+    def __init__(self, config: HumanConfig) -> None:
+        self.config = config
+        self.body = np.array([*config.position, 0.0])
+        self.walk_target: np.ndarray | None = None
+        self.hand = self.rest_hand_position()
+        self.phase = Phase.IDLE
+        self.target_object: int | None = None
+        self._still_since: float | None = None
+        self._seen_at = 0.0
+        self._pull_origin: np.ndarray | None = None
+
+    def facing(self) -> np.ndarray:
+        f = -self.body[:2] / max(np.linalg.norm(self.body[:2]), 1e-6)
+        return np.array([f[0], f[1], 0.0])
+
+    def rest_hand_position(self) -> np.ndarray:
+        return self.body + 0.22 * self.facing() + np.array([0.0, 0.0, 0.05])
+
+    def walk_to(self, xy: tuple[float, float]) -> None:
+        self.walk_target = np.array([xy[0], xy[1], 0.0])
+
+    @property
+    def hand_closed(self) -> bool:
+        return self.phase == Phase.HOLDING
+
+    def update(self, t: float, dt: float, objects: list[tuple[np.ndarray, np.ndarray, bool]]
+               ) -> None:
+        """Advance by ``dt``. ``objects``: (position, linear velocity, lifted off the table)."""
+        if self.walk_target is not None:
+            step = self.walk_target - self.body
+            dist = np.linalg.norm(step)
+            if dist <= WALK_SPEED_MPS * dt:
+                self.body, self.walk_target = self.walk_target, None
+            else:
+                self.body = self.body + step / dist * WALK_SPEED_MPS * dt
+        if self.phase == Phase.IDLE:
+            self._move_hand(self.rest_hand_position(), dt, HAND_SPEED_MPS * 2)
+            self._look_for_presented(t, objects)
+        elif self.phase == Phase.WAITING:
+            if not self._presented(objects[self.target_object]):
+                self.phase, self._still_since = Phase.IDLE, None
+            elif t - self._seen_at >= self.config.reach_delay_s:
+                self.phase = Phase.REACHING
+        elif self.phase == Phase.REACHING:
+            pos = objects[self.target_object][0]
+            grip_point = pos + 0.02 * self.facing_from(pos)
+            if self._move_hand(grip_point, dt, HAND_SPEED_MPS):
+                self.phase = Phase.HOLDING if self.config.takes_object else Phase.HOVERING
+                self._pull_origin = self.hand.copy()
+        elif self.phase == Phase.HOVERING:
+            pos = objects[self.target_object][0]
+            self._move_hand(pos + 0.02 * self.facing_from(pos), dt, HAND_SPEED_MPS)
+        elif self.phase == Phase.HOLDING:
+            back = self.body + np.array([0, 0, 0.25]) - self._pull_origin
+            back = back / max(np.linalg.norm(back), 1e-6) * PULL_BACK_M
+            self._move_hand(self._pull_origin + back, dt, PULL_SPEED_MPS)
+
+    def facing_from(self, pos: np.ndarray) -> np.ndarray:
+        d = self.body + np.array([0, 0, pos[2]]) - pos
+        d[2] = 0.0
+        return d / max(np.linalg.norm(d), 1e-6)
+
+    def grip_force(self, obj_pos: np.ndarray, obj_vel: np.ndarray, weight_n: float) -> np.ndarray:
+        """Force (N) the closed hand applies to the held object: a spring to the hand that
+        carries the object's weight and pulls with at most ``pull_force_n``."""
+        pull = GRIP_STIFFNESS_N_PER_M * (self.hand - obj_pos) - GRIP_DAMPING * obj_vel
+        norm = np.linalg.norm(pull)
+        if norm > self.config.pull_force_n:
+            pull *= self.config.pull_force_n / norm
+        return pull + np.array([0.0, 0.0, weight_n])
+
+    def _presented(self, obj: tuple[np.ndarray, np.ndarray, bool]) -> bool:
+        pos, vel, lifted = obj
+        near = np.linalg.norm(pos[:2] - self.body[:2]) <= REACH_M
+        return bool(lifted and near and np.linalg.norm(vel) < STILL_SPEED_MPS * 3)
+
+    def _look_for_presented(self, t: float, objects) -> None:
+        for i, (pos, vel, lifted) in enumerate(objects):
+            if lifted and np.linalg.norm(pos[:2] - self.body[:2]) <= REACH_M \
+                    and np.linalg.norm(vel) < STILL_SPEED_MPS:
+                if self._still_since is None or self.target_object != i:
+                    self._still_since, self.target_object = t, i
+                elif t - self._still_since >= STILL_FOR_S:
+                    self.phase, self._seen_at = Phase.WAITING, t
+                return
+        self._still_since = None
+
+    def _move_hand(self, target: np.ndarray, dt: float, speed: float) -> bool:
+        step = target - self.hand
+        dist = np.linalg.norm(step)
+        if dist <= max(speed * dt, 0.002):
+            self.hand = target.copy()
+            return True
+        self.hand = self.hand + step / dist * speed * dt
+        return False

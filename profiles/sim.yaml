@@ -1,0 +1,21 @@
+# Everything simulated in one MuJoCo world: the default profile.
+name: sim
+description: FR3 arm and hand, wrist F/T sensor, RGB-D cameras and a person, all in MuJoCo
+world:
+  timestep_s: 0.001        # the arm controller runs every physics step: 1 kHz
+  depth_noise_m: 0.0005
+devices:
+  arm:
+    backend: mujoco
+    stiffness_n_per_m: 2000
+    rotational_stiffness_nm_per_rad: 120
+  gripper: {backend: mujoco}
+  ft_sensor: {backend: mujoco, noise_n: 0.05}
+  camera: {backend: mujoco, name: table_cam, width: 640, height: 480}
+  wrist_camera: {backend: mujoco, name: wrist_cam, width: 320, height: 240}
+  human: {backend: mujoco}
+safety:
+  max_tcp_speed_mps: 1.0
+  reduced_tcp_speed_mps: 0.25   # in the personal zone (ISO/TS 15066 speed and separation)
+  max_contact_force_n: 60       # at most 140 N, the quasi-static limit for hands
+  zones_m: {intimate: 0.45, personal: 1.2, social: 3.6}
