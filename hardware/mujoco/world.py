@@ -268,13 +268,15 @@ class MujocoWorld:
                 path.advance(dt, v_max)
                 ref_pos, ref_rot, ref_vel = path.reference()
                 tau = c.cartesian_torque(ref_pos, ref_rot, ref_vel, self.stiffness)
-                if (path.done and self.steps % 10 == 0) or self.data.time > self.motion_deadline:
+                if path.done and self.steps % 10 == 0:
                     self._finish_if_reached(path.goal)
                 return tau
             path.advance(dt, min(1.0, v_max / max(self.config.max_tcp_speed_mps, 1e-6)))
             tau = c.joint_torque(path.reference())
             err = float(np.max(np.abs(path.goal - self.data.qpos[self.arm_qadr])))
-            if path.done and err < 0.01 and np.linalg.norm(c.tcp_velocity[:3]) < REACHED_SPEED_MPS:
+            if not path.done:
+                self.motion_deadline = self.time + MOTION_TIMEOUT_MARGIN_S
+            elif err < 0.01 and np.linalg.norm(c.tcp_velocity[:3]) < REACHED_SPEED_MPS:
                 self._end_motion(MotionStatus.REACHED, "joint target reached")
                 self.hold_pose = c.pose.copy()
             elif self.time > self.motion_deadline:
@@ -284,7 +286,10 @@ class MujocoWorld:
         return c.cartesian_torque(self._hold_pos, self._hold_rot, self._zero3, self.stiffness)
 
     def _finish_if_reached(self, goal: np.ndarray) -> None:
-        """Called once the path has run out (or timed out): reached, or not."""
+        """Called once the reference has arrived: reached, or failed when the arm does not
+        converge within MOTION_TIMEOUT_MARGIN_S (unreachable target, obstruction)."""
+        if self.motion_deadline == 0.0:
+            self.motion_deadline = self.time + MOTION_TIMEOUT_MARGIN_S
         dp, dr = pose_error(goal, self.controller.pose)
         pe, re = float(np.linalg.norm(dp)), float(np.linalg.norm(dr))
         self.motion.position_error_m, self.motion.orientation_error_rad = pe, re
@@ -306,18 +311,16 @@ class MujocoWorld:
         self.path = CartesianPath(c.pose, pose)
         self.motion_speed = min(speed_mps or self.config.max_tcp_speed_mps,
                                 self.config.max_tcp_speed_mps)
-        duration = self.path.length / max(min(self.motion_speed, 0.05 + self.motion_speed), 1e-3)
-        self._start_motion(duration)
+        self._start_motion()
 
     def move_to_joints(self, q: np.ndarray, speed_scale: float) -> None:
         self.path = JointPath(self.data.qpos[self.arm_qadr], q, JOINT_SPEED_RAD_S * speed_scale)
         self.motion_speed = self.config.max_tcp_speed_mps
-        self._start_motion(self.path.duration)
+        self._start_motion()
 
-    def _start_motion(self, duration: float) -> None:
+    def _start_motion(self) -> None:
         self.motion = MotionState(MotionStatus.RUNNING, "moving")
-        # time spent paused by the safety layer does not count against the motion
-        self.motion_deadline = self.time + duration + MOTION_TIMEOUT_MARGIN_S
+        self.motion_deadline = 0.0  # set once the reference has arrived at the goal
 
     def stop_arm(self, message: str = "stopped") -> None:
         """Hold the current pose from the next control step on."""
@@ -327,8 +330,7 @@ class MujocoWorld:
             self._end_motion(MotionStatus.STOPPED, message)
 
     def set_safety_speed(self, v: float) -> None:
-        if self.motion.status == MotionStatus.RUNNING and v < 1e-3 < self.safety_speed:
-            self.motion_deadline += 3600.0  # a protective pause must not time the motion out
+        """A speed cap from the safety layer; 0 pauses the running motion where it is."""
         self.safety_speed = max(0.0, v)
 
     def _check_contacts(self) -> None:

@@ -1,0 +1,53 @@
+"""``handover hw check`` and the CLI's handling of bad flags."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+from app.commands.hw import check_devices
+from hardware.hal import build_hal
+from hardware.profile import load_profile
+
+
+def handover(*args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "app", *args], capture_output=True, text=True,
+                          timeout=120)
+
+
+def test_hw_check_sim_reads_every_device():
+    result = handover("hw", "check", "--profile", "sim", "--json")
+    assert result.returncode == 0, result.stderr
+    report = json.loads(result.stdout.strip().splitlines()[-1])
+    assert report["ok"] and report["profile"] == "sim"
+    devices = report["devices"]
+    assert {"arm", "gripper", "ft_sensor", "camera", "human"} <= set(devices)
+    assert all(d["ok"] for d in devices.values())
+    assert len(devices["arm"]["readings"]["joint_positions_rad"]) == 7
+    assert devices["camera"]["readings"]["width"] == 640
+    assert 0.5 < devices["camera"]["readings"]["depth_min_m"] < 1.5  # the table, in metres
+    assert devices["human"]["readings"]["body_position_m"][:2] == [0.35, 0.75]
+
+
+def test_a_device_that_stops_answering_is_named_with_the_reason():
+    hal = build_hal(load_profile("sim"))
+    hal.world.inject_fault("ft_sensor", "silent")
+    report = check_devices(hal)
+    hal.disconnect()
+    assert not report["ft_sensor"]["ok"] and "no answer" in report["ft_sensor"]["error"]
+    assert report["arm"]["ok"] and report["camera"]["ok"]
+    assert not any(d.is_connected for d in hal.devices().values())  # nothing left running
+
+
+def test_unknown_flag_and_subcommand_exit_2_without_traceback():
+    for args in (["hw", "check", "--bogus"], ["teleport"], ["bench", "nonsense"]):
+        result = handover(*args)
+        assert result.returncode == 2, args
+        assert "Traceback" not in result.stderr and result.stderr.count("\n") == 1
+
+
+def test_help_is_available_for_each_command():
+    for args in (["--help"], ["hw", "check", "--help"], ["bench", "--help"], ["profiles", "--help"]):
+        result = handover(*args)
+        assert result.returncode == 0 and "usage" in result.stdout

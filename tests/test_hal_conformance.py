@@ -1,0 +1,304 @@
+"""The HAL contract, checked on every backend that implements it (only MuJoCo so far)."""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+import pytest
+
+from conftest import wait_until
+from hardware.interfaces import (
+    CommandRejected,
+    DeviceFault,
+    DeviceNotConnected,
+    MotionStatus,
+)
+from hardware.mujoco.scene import ObjectPlacement
+
+BACKENDS = ["mujoco"]
+BOX = ObjectPlacement("box", "green", 0.55, -0.05, 0.6)
+BOX_MASS_KG = 0.20
+BOX_WIDTH_M = 0.05  # across its narrow faces
+
+
+def rz(a: float) -> np.ndarray:
+    c, s = math.cos(a), math.sin(a)
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]])
+
+
+def top_down(x: float, y: float, z: float, yaw: float = 0.0) -> np.ndarray:
+    pose = np.eye(4)
+    pose[:3, :3] = rz(yaw) @ np.diag([1.0, -1.0, -1.0])
+    pose[:3, 3] = (x, y, z)
+    return pose
+
+
+def move(hal, pose, speed=0.4, timeout_s=8.0):
+    hal.arm.move_to_pose(pose, speed)
+    assert hal.arm.motion_progress().status == MotionStatus.RUNNING
+    wait_until(hal, lambda: hal.arm.motion_progress().status != MotionStatus.RUNNING, timeout_s)
+    return hal.arm.motion_progress()
+
+
+def grasp_box(hal):
+    """Pre-grasp, tare, approach, grasp the box across its 5 cm faces."""
+    yaw = BOX.yaw + math.pi / 2  # fingers close along the hand's y axis
+    assert move(hal, top_down(BOX.x, BOX.y, 0.20, yaw)).status == MotionStatus.REACHED
+    hal.advance(0.5)  # let the arm settle before taking the zero
+    hal.ft_sensor.tare()
+    assert move(hal, top_down(BOX.x, BOX.y, 0.03, yaw), 0.1).status == MotionStatus.REACHED
+    hal.gripper.grasp(BOX_WIDTH_M, 0.05, 40.0)
+    assert wait_until(hal, lambda: not hal.gripper.is_moving(), 2.0)
+    return yaw
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_cartesian_motion_reaches_target_within_tolerance(make_hal, backend):
+    hal = make_hal(backend)
+    target = top_down(0.50, 0.10, 0.25, 0.4)
+    progress = move(hal, target)
+    assert progress.status == MotionStatus.REACHED, progress.message
+    pose = hal.arm.ee_pose()
+    assert np.linalg.norm(pose[:3, 3] - target[:3, 3]) < 0.005
+    angle = math.acos(np.clip((np.trace(pose[:3, :3].T @ target[:3, :3]) - 1) / 2, -1, 1))
+    assert angle < 0.03
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_motion_starts_and_returns_at_once(make_hal, backend):
+    hal = make_hal(backend)
+    t0 = hal.now()
+    hal.arm.move_to_pose(top_down(0.5, 0.0, 0.3), 0.3)
+    assert hal.now() == t0  # no sim time passed inside the call
+    assert hal.arm.motion_progress().status == MotionStatus.RUNNING
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_joint_motion_reaches_target(make_hal, backend):
+    hal = make_hal(backend)
+    q = hal.arm.home_joints.copy()
+    q[0] += 0.4
+    q[3] += 0.3
+    hal.arm.move_to_joints(q, 0.5)
+    wait_until(hal, lambda: hal.arm.motion_progress().status != MotionStatus.RUNNING, 6.0)
+    assert hal.arm.motion_progress().status == MotionStatus.REACHED
+    assert np.max(np.abs(hal.arm.joint_state().position - q)) < 0.01
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_stop_halts_within_one_control_period(make_hal, backend):
+    hal = make_hal(backend)
+    hal.arm.move_to_pose(top_down(0.60, -0.25, 0.20), 0.5)
+    assert wait_until(hal, lambda: hal.arm.ee_speed() > 0.3, 3.0)
+    hal.arm.stop()
+    assert hal.arm.motion_progress().status == MotionStatus.STOPPED
+    stopped_at = hal.arm.ee_pose()[:3, 3]
+    hal.advance(0.001)  # one control period: the controller now brakes to the stop pose
+    target = hal.world.hold_pose[:3, 3]
+    assert np.allclose(target, stopped_at)
+    assert wait_until(hal, lambda: hal.arm.ee_speed() < 0.005, 0.5)
+    assert np.linalg.norm(hal.arm.ee_pose()[:3, 3] - stopped_at) < 0.02
+    hal.advance(0.5)
+    assert hal.arm.motion_progress().status == MotionStatus.STOPPED
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_speed_limit_caps_a_running_motion(make_hal, backend):
+    hal = make_hal(backend)
+    hal.arm.move_to_pose(top_down(0.60, -0.25, 0.20), 1.0)
+    hal.advance(0.2)
+    hal.arm.set_speed_limit(0.1)
+    hal.advance(0.3)  # braking to the new limit
+    speeds = []
+    while hal.arm.motion_progress().status == MotionStatus.RUNNING and len(speeds) < 300:
+        hal.advance(0.01)
+        speeds.append(hal.arm.ee_speed())
+    assert max(speeds) < 0.11
+    hal.arm.set_speed_limit(0.0)  # a protective pause: the motion waits, it does not fail
+    hal.advance(1.0)
+    assert hal.arm.ee_speed() < 0.01
+    assert hal.arm.motion_progress().status in (MotionStatus.RUNNING, MotionStatus.REACHED)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_gripper_grasps_a_box_and_reports_its_width(make_hal, backend):
+    hal = make_hal(backend, objects=[BOX])
+    assert hal.gripper.width() == pytest.approx(hal.gripper.max_width_m, abs=0.002)
+    grasp_box(hal)
+    assert hal.gripper.is_grasped()
+    assert hal.gripper.width() == pytest.approx(BOX_WIDTH_M, abs=0.003)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_gripper_closing_on_nothing_is_not_a_grasp(make_hal, backend):
+    hal = make_hal(backend)
+    hal.gripper.grasp(0.03, 0.1, 20.0)
+    wait_until(hal, lambda: not hal.gripper.is_moving(), 2.0)
+    assert hal.gripper.width() < 0.002
+    assert not hal.gripper.is_grasped()
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_ft_sensor_reads_the_held_objects_weight(make_hal, backend):
+    hal = make_hal(backend, objects=[BOX])
+    yaw = grasp_box(hal)
+    assert move(hal, top_down(BOX.x, BOX.y, 0.15, yaw), 0.2).status == MotionStatus.REACHED
+    hal.advance(2.0)  # hold 2 s
+    samples = []
+    for _ in range(50):
+        hal.advance(0.01)
+        samples.append(hal.ft_sensor.wrench().force)
+    weight = np.linalg.norm(np.mean(samples, axis=0))
+    assert weight == pytest.approx(BOX_MASS_KG * 9.81, rel=0.05)
+    wrench = hal.ft_sensor.wrench()
+    assert wrench.frame == hal.ft_sensor.frame and wrench.stamp_s == pytest.approx(hal.now())
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_camera_depth_matches_the_table_within_5_mm(make_hal, backend):
+    hal = make_hal(backend, objects=[BOX])
+    frame = hal.camera.capture()
+    k = frame.intrinsics
+    assert frame.rgb.shape == (k.height, k.width, 3) and frame.depth.shape == (k.height, k.width)
+    v, u = np.mgrid[0:k.height, 0:k.width]
+    z = frame.depth
+    pts_cam = np.stack(((u - k.cx) / k.fx * z, (v - k.cy) / k.fy * z, z), axis=-1)
+    pts = pts_cam.reshape(-1, 3) @ frame.camera_pose[:3, :3].T + frame.camera_pose[:3, 3]
+    on_table = (np.abs(pts[:, 0] - 0.55) < 0.3) & (np.abs(pts[:, 1]) < 0.4) & \
+        (np.abs(pts[:, 2]) < 0.02)
+    assert on_table.sum() > 20000
+    assert np.median(np.abs(pts[on_table, 2])) < 0.005
+    # the top of the 6 cm box, seen where its centre projects
+    top = np.array([BOX.x, BOX.y, 0.06, 1.0])
+    cam = np.linalg.inv(frame.camera_pose) @ top
+    u0, v0 = int(round(k.fx * cam[0] / cam[2] + k.cx)), int(round(k.fy * cam[1] / cam[2] + k.cy))
+    assert frame.depth[v0, u0] == pytest.approx(cam[2], abs=0.005)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_contact_force_limit_ends_a_motion_that_pushes_into_the_table(make_hal, backend):
+    hal = make_hal(backend)
+    progress = move(hal, top_down(0.5, 0.0, -0.10), 0.1, timeout_s=10.0)
+    assert progress.status == MotionStatus.FAILED
+    assert "contact force" in progress.message
+    # the impact peak is physics; what the controller owns is what follows it: the arm holds
+    # where it stopped instead of pressing on
+    hal.advance(0.3)
+    assert hal.world.contact_force < hal.profile.safety.max_contact_force_n / 2
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_unreachable_target_fails_instead_of_hanging(make_hal, backend):
+    hal = make_hal(backend)
+    progress = move(hal, top_down(1.5, 0.0, 0.3), 1.0, timeout_s=15.0)
+    assert progress.status == MotionStatus.FAILED and "not reached" in progress.message
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_bad_commands_are_rejected(make_hal, backend):
+    hal = make_hal(backend)
+    with pytest.raises(CommandRejected):
+        hal.arm.move_to_pose(np.full((4, 4), np.nan))
+    with pytest.raises(CommandRejected):
+        hal.arm.move_to_joints(np.full(7, 10.0))
+    with pytest.raises(CommandRejected):
+        hal.gripper.grasp(0.5)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+@pytest.mark.parametrize("device", ["arm", "gripper", "ft_sensor", "camera", "human"])
+def test_a_device_that_stops_answering_raises_device_fault_in_bounded_time(make_hal, backend,
+                                                                            device):
+    hal = make_hal(backend)
+    dev = hal.devices()[device]
+    reads = {"arm": lambda: dev.joint_state(), "gripper": lambda: dev.width(),
+             "ft_sensor": lambda: dev.wrench(), "camera": lambda: dev.capture(),
+             "human": lambda: dev.human_state()}
+    reads[device]()  # answers while healthy
+    hal.world.inject_fault(device, "silent")
+    t0 = time.monotonic()
+    with pytest.raises(DeviceFault, match="no answer"):
+        reads[device]()
+    assert time.monotonic() - t0 < dev.timeout_s + 0.5
+    hal.world.inject_fault(device, "reported an error")
+    with pytest.raises(DeviceFault, match="reported an error"):
+        reads[device]()
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_calls_on_a_disconnected_device_raise_device_not_connected(make_hal, backend):
+    hal = make_hal(backend)
+    hal.gripper.disconnect()
+    assert not hal.gripper.is_connected
+    with pytest.raises(DeviceNotConnected):
+        hal.gripper.width()
+    with hal.gripper as g:  # a context manager connects again
+        assert g.is_connected and g.width() > 0
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_same_seed_same_run(make_hal, backend):
+    def run(seed):
+        hal = make_hal(backend, objects=[BOX], seed=seed)
+        move(hal, top_down(0.5, 0.1, 0.2))
+        return hal.arm.joint_state().position, hal.ft_sensor.wrench().force
+    (q1, f1), (q2, f2) = run(3), run(3)
+    assert np.array_equal(q1, q2) and np.array_equal(f1, f2)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_person_takes_a_presented_object_and_pulls(make_hal, backend):
+    from hardware.mujoco.human import HumanConfig
+
+    hal = make_hal(backend, objects=[BOX],
+                   human=HumanConfig((0.35, 0.75), True, 12.0, 0.5))
+    yaw = grasp_box(hal)
+    assert move(hal, top_down(BOX.x, BOX.y, 0.15, yaw), 0.2).status == MotionStatus.REACHED
+    hal.advance(0.5)
+    hal.ft_sensor.tare()  # the held load is the new zero: a pull shows as a rise
+    assert move(hal, top_down(0.45, 0.35, 0.25, yaw), 0.3).status == MotionStatus.REACHED
+    assert not hal.human.human_state().hand_closed
+    assert wait_until(hal, lambda: hal.human.human_state().hand_closed, 4.0)
+    hand = hal.human.human_state().hand_position
+    assert np.linalg.norm(hand - hal.arm.ee_pose()[:3, 3]) < 0.08
+    assert wait_until(hal, lambda: hal.ft_sensor.wrench().force_norm > 8.0, 3.0)
+    hal.gripper.open()
+    hal.advance(1.5)
+    truth = hal.world.object_truth()[0]
+    assert truth["held_by_human"] and truth["position"][2] > 0.1  # in the hand, not dropped
+    assert np.linalg.norm(truth["position"] - hal.human.human_state().hand_position) < 0.06
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_person_who_never_takes_it_never_closes_the_hand(make_hal, backend):
+    from hardware.mujoco.human import HumanConfig
+
+    hal = make_hal(backend, objects=[BOX], human=HumanConfig((0.35, 0.75), False, 12.0, 0.3))
+    yaw = grasp_box(hal)
+    assert move(hal, top_down(0.45, 0.35, 0.25, yaw), 0.3).status == MotionStatus.REACHED
+    hal.advance(4.0)
+    state = hal.human.human_state()
+    assert not state.hand_closed
+    assert np.linalg.norm(state.hand_position - hal.arm.ee_pose()[:3, 3]) < 0.08  # came close
+    assert hal.gripper.is_grasped()
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_person_walks_when_told(make_hal, backend):
+    hal = make_hal(backend)
+    hal.world.walk_human_to((0.40, 0.45))
+    hal.advance(1.0)
+    assert np.allclose(hal.human.human_state().body_position[:2], (0.40, 0.45), atol=0.01)
+
+
+def test_realtime_pacing_keeps_sim_time_near_wall_time(make_hal):
+    hal = make_hal("mujoco")
+    world = hal.world
+    t_sim, t_wall = world.time, time.monotonic()
+    world.start_realtime()
+    time.sleep(0.5)
+    world.stop_realtime()
+    ratio = (world.time - t_sim) / (time.monotonic() - t_wall)
+    assert 0.6 < ratio < 1.1
