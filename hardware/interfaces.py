@@ -269,6 +269,15 @@ class ForceTorqueSensor(Device):
     def tare(self) -> None:
         """Take the current reading as the new zero (bias)."""
 
+    def history(self, since_s: float) -> tuple[np.ndarray, np.ndarray]:
+        """Samples newer than ``since_s``, bias removed: times (N,) and forces (N, 3).
+        Streaming sensors keep a short buffer so that a behaviour polling at tick rate still
+        sees when a force first crossed a threshold; the default is the newest sample."""
+        w = self.wrench()
+        if w.stamp_s <= since_s:
+            return np.zeros(0), np.zeros((0, 3))
+        return np.array([w.stamp_s]), w.force[None, :].copy()
+
 
 class Camera(Device):
     """An RGB-D camera."""

@@ -99,9 +99,13 @@ def _device(name: str):
 
 def _speech(name: str):
     def validate(value: Any) -> dict:
-        from hardware.audio import validate_speech_config
+        if not isinstance(value, dict):
+            raise ValueError("expected a mapping with a backend")
+        from hardware.audio import make_speech_input, make_speech_output
 
-        return validate_speech_config(name, value)
+        make = make_speech_input if name == "speech_in" else make_speech_output
+        make({k: v for k, v in value.items() if k != "sim_clock"})  # builds, connects nothing
+        return value
 
     return validate
 

@@ -8,7 +8,6 @@ at every control step, so a lowered limit slows a running motion at once.
 from __future__ import annotations
 
 import math
-import tempfile
 from dataclasses import dataclass
 
 import numpy as np
@@ -16,7 +15,8 @@ import pinocchio as pin
 
 from hardware.interfaces import MotionStatus
 from hardware.mujoco.control_law import cartesian_impedance, joint_impedance
-from hardware.mujoco.scene import TORQUE_LIMITS, arm_mjcf
+from hardware.fr3_model import TCP_FRAME, fr3_model
+from hardware.mujoco.scene import TORQUE_LIMITS
 
 ACCEL_MPS2 = 1.5  # path acceleration (m/s^2): gentle enough to carry a cup
 ROT_RADIUS_M = 0.15  # converts rotation to an equivalent path length
@@ -105,12 +105,9 @@ class ArmController:
 
     def __init__(self, lower: np.ndarray, upper: np.ndarray, home_q: np.ndarray,
                  gains: ControlGains | None = None) -> None:
-        with tempfile.NamedTemporaryFile("w", suffix=".xml", delete=True) as f:
-            f.write(arm_mjcf())
-            f.flush()
-            self.model = pin.buildModelFromMJCF(f.name)
+        self.model = fr3_model()
         self.data = self.model.createData()
-        self.tcp = self.model.getFrameId("tcp")
+        self.tcp = self.model.getFrameId(TCP_FRAME)
         self.lower, self.upper = lower, upper
         self.home_q = home_q.copy()
         self.gains = gains or ControlGains()

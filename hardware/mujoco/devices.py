@@ -197,7 +197,13 @@ class MujocoForceTorque(_MujocoDevice, ForceTorqueSensor):
 
     def tare(self) -> None:
         with self._access():
-            self._bias = np.mean([self.world.ft_raw() for _ in range(20)], axis=0)
+            recent = self.world.ft_history(self.world.time - 0.02)  # the last 20 samples
+            self._bias = recent[:, 1:].mean(axis=0) if len(recent) else self.world.ft_raw()
+
+    def history(self, since_s: float) -> tuple[np.ndarray, np.ndarray]:
+        with self._access():
+            rows = self.world.ft_history(since_s)
+        return rows[:, 0], rows[:, 1:4] - self._bias[:3]
 
     def read(self) -> dict:
         w = self.wrench()

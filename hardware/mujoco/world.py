@@ -43,6 +43,7 @@ from hardware.mujoco.scene import (  # noqa: E402
     world_mjcf,
 )
 
+FT_HISTORY = 2048  # samples (about 2 s at 1 kHz) kept for ForceTorqueSensor.history
 GRIPPER_MAX_WIDTH_M = 0.08
 GRIPPER_MAX_FORCE_N = 70.0
 JOINT_SPEED_RAD_S = 2.0
@@ -140,7 +141,7 @@ class MujocoWorld:
             self.max_contact_force = 0.0
             self.external_force = np.zeros(3)
             self.steps = 0
-            self.ft_bias = np.zeros(6)
+            self.ft_ring = np.zeros((FT_HISTORY, 7))  # sim time, then the noise-free wrench
             self.grip_applied: np.ndarray | None = None
             for _ in range(100):  # settle under control so the first readings are steady
                 self._step()
@@ -257,6 +258,10 @@ class MujocoWorld:
         self._apply_grip()
         mujoco.mj_step(self.model, d)
         self.steps += 1
+        row = self.ft_ring[self.steps % FT_HISTORY]
+        row[0] = d.time
+        row[1:4] = d.sensordata[self.ft_force_adr: self.ft_force_adr + 3]
+        row[4:] = d.sensordata[self.ft_torque_adr: self.ft_torque_adr + 3]
 
     # ------------------------------------------------------------ arm
 
@@ -409,6 +414,16 @@ class MujocoWorld:
         t = d.sensordata[self.ft_torque_adr: self.ft_torque_adr + 3]
         noise = self.rng.normal(0.0, self.config.ft_noise_n, 6) * np.array([1, 1, 1, .02, .02, .02])
         return np.concatenate((f, t)) + noise
+
+    def ft_history(self, since_s: float) -> np.ndarray:
+        """Rows (time, wrench) of the samples newer than ``since_s``, oldest first, with
+        sensor noise."""
+        order = np.roll(np.arange(FT_HISTORY), -(self.steps % FT_HISTORY) - 1)
+        rows = self.ft_ring[order]
+        rows = rows[(rows[:, 0] > since_s) & (rows[:, 0] > 0)].copy()
+        noise = self.rng.normal(0.0, self.config.ft_noise_n, (len(rows), 6))
+        rows[:, 1:] += noise * np.array([1, 1, 1, .02, .02, .02])
+        return rows
 
     # ------------------------------------------------------------ person
 
