@@ -33,7 +33,10 @@ def run() -> Result:
         world, arm = hal.world, hal.arm
         affinity = _pinned_to_one_core()
         try:
-            world.advance(0.2)  # compile the control law and settle before timing
+            warm = arm.ee_pose()  # one short motion first: compiles every part of the loop
+            warm[:3, 3] += (0.0, 0.0, -0.02)
+            arm.move_to_pose(warm, 0.2)
+            world.advance(0.5)
             start_wall, start_sim = time.perf_counter(), world.time
             i = 0
             while world.time - start_sim < SIM_SECONDS:

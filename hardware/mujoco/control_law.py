@@ -77,3 +77,28 @@ def joint_impedance(q_ref, q, dq, nle, k, lower, upper, tau_limit):
     d = 2.0 * math.sqrt(k * 0.5)
     tau = k * (q_ref - q) - d * dq
     return _limit_and_saturate(tau, q, nle, lower, upper, tau_limit)
+
+
+@njit(cache=True)
+def rotation_exp(w: np.ndarray) -> np.ndarray:
+    """Rotation matrix of a rotation vector (Rodrigues)."""
+    angle = math.sqrt(w[0] * w[0] + w[1] * w[1] + w[2] * w[2])
+    out = np.eye(3)
+    if angle < 1e-12:
+        return out
+    k = w / angle
+    kx = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    return out + math.sin(angle) * kx + (1.0 - math.cos(angle)) * (kx @ kx)
+
+
+@njit(cache=True)
+def path_reference(start_pos, start_rot, dp, dr, u):
+    """Point ``u`` (0..1) of a straight line and a slerp: position and rotation."""
+    return start_pos + u * dp, rotation_exp(u * dr) @ start_rot
+
+
+@njit(cache=True)
+def nullspace_projector(jac):
+    """I - J^T (J J^T + damping)^-1 J: torques that leave the TCP task alone."""
+    jjt = jac @ jac.T + 1e-4 * np.eye(6)
+    return np.eye(7) - jac.T @ np.linalg.solve(jjt, jac)

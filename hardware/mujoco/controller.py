@@ -14,7 +14,12 @@ import numpy as np
 import pinocchio as pin
 
 from hardware.interfaces import MotionStatus
-from hardware.mujoco.control_law import cartesian_impedance, joint_impedance
+from hardware.mujoco.control_law import (
+    cartesian_impedance,
+    joint_impedance,
+    nullspace_projector,
+    path_reference,
+)
 from hardware.fr3_model import TCP_FRAME, fr3_model
 from hardware.mujoco.scene import TORQUE_LIMITS
 
@@ -51,6 +56,8 @@ class CartesianPath:
         self.length = max(float(np.linalg.norm(self.dp)), float(np.linalg.norm(dr)) * ROT_RADIUS_M)
         self.s = 0.0
         self.s_dot = 0.0
+        self._start_pos = np.ascontiguousarray(start[:3, 3])
+        self._start_rot = np.ascontiguousarray(start[:3, :3])
 
     def advance(self, dt: float, v_max: float) -> None:
         remaining = self.length - self.s
@@ -72,9 +79,8 @@ class CartesianPath:
         """Reference position, rotation and linear velocity."""
         if self.length == 0:
             return self.goal[:3, 3], self.goal[:3, :3], np.zeros(3)
-        u = self.s / self.length
-        pos = self.start[:3, 3] + u * self.dp
-        rot = pin.exp3(u * self.dr) @ self.start[:3, :3]
+        pos, rot = path_reference(self._start_pos, self._start_rot, self.dp, self.dr,
+                                  self.s / self.length)
         return pos, rot, self.dp * (self.s_dot / self.length)
 
 
@@ -148,8 +154,7 @@ class ArmController:
         # posture task in the nullspace of the TCP task; the projector changes slowly with q,
         # so it is refreshed every few steps to keep the 1 kHz loop cheap
         if self._steps_since_projector >= 5:
-            jac = self.jac
-            self._projector = np.eye(7) - jac.T @ np.linalg.solve(jac @ jac.T + 1e-4 * np.eye(6), jac)
+            self._projector = nullspace_projector(self.jac)
             self._steps_since_projector = 0
         return cartesian_impedance(
             self.jac, self.position, self.rotation, ref_pos, ref_rot, ref_vel, self.q9[:7],

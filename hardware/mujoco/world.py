@@ -107,6 +107,8 @@ class MujocoWorld:
             self.tcp_site = m.site("tcp").id
             self.ft_force_adr = m.sensor("ft_force").adr[0]
             self.ft_torque_adr = m.sensor("ft_torque").adr[0]
+            if (self.ft_force_adr, self.ft_torque_adr) != (0, 3):
+                raise RuntimeError("the F/T sensor must be the world's first sensor")
             self.hand_act = m.actuator("hand").id
             self.human_body_mocap = m.body("human_body").mocapid[0]
             self.human_hand_mocap = m.body("human_hand").mocapid[0]
@@ -260,8 +262,7 @@ class MujocoWorld:
         self.steps += 1
         row = self.ft_ring[self.steps % FT_HISTORY]
         row[0] = d.time
-        row[1:4] = d.sensordata[self.ft_force_adr: self.ft_force_adr + 3]
-        row[4:] = d.sensordata[self.ft_torque_adr: self.ft_torque_adr + 3]
+        row[1:] = d.sensordata[:6]  # force then torque (checked in load)
 
     # ------------------------------------------------------------ arm
 
@@ -376,10 +377,8 @@ class MujocoWorld:
         if g.contact:  # squeezing: each finger presses with the commanded force
             return -2.0 * g.force
         qpos, qvel = self.data.qpos, self.data.qvel
-        a, b = self.finger_qadr
-        w = float(qpos[a] + qpos[b])
-        a, b = self.finger_dadr
-        w_dot = float(qvel[a] + qvel[b])
+        w = float(qpos[7] + qpos[8])  # the fingers follow the arm's joints (checked in load)
+        w_dot = float(qvel[7] + qvel[8])
         step = g.speed * dt
         g.ref_width += min(max(g.target_width - g.ref_width, -step), step)
         if g.mode == "grasp":
