@@ -1,0 +1,50 @@
+"""``handover transcribe WAV [--objects ...] [--engine E] [--json]``: offline speech recognition
+of a WAV file, then the dialogue parser on the text."""
+
+from __future__ import annotations
+
+import argparse
+
+from app.commands.parse import objects_arg, print_result, understand
+from app.errors import BadInput
+from hardware.audio.engines import ENGINES, make_engine
+from hardware.audio.wavio import AudioFileError, read_wav
+from hardware.interfaces import HardwareError
+
+
+def transcribe(path: str, objects: list, engine_name: str = "pocketsphinx") -> dict:
+    """Decode ``path`` and parse the text; BadInput for an unusable file or engine."""
+    try:
+        pcm, _ = read_wav(path)
+    except AudioFileError as exc:
+        raise BadInput(str(exc)) from None
+    try:
+        engine = make_engine(engine_name, {"online": engine_name == "online"})
+        engine.set_vocabulary([w for o in objects for w in (o.color, o.kind) if w])
+        if hasattr(engine, "warm_up"):
+            engine.warm_up()  # model loading is not decoding time
+        heard = engine.recognize(pcm)
+    except (HardwareError, ValueError) as exc:
+        raise BadInput(f"{path}: {exc}") from None
+    result = {"text": heard.text}
+    result.update(understand(heard.text, objects))
+    result["decode_s"] = round(heard.decode_s, 4)
+    return result
+
+
+def run(args: argparse.Namespace) -> int:
+    objects = objects_arg(args.objects)
+    print_result(transcribe(args.wav, objects, args.engine), args.json)
+    return 0
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("transcribe", help="recognise a WAV file offline, then parse it",
+                              description=__doc__.splitlines()[0])
+    p.add_argument("wav", help="a WAV file (PCM, 8-192 kHz; resampled to 16 kHz)")
+    p.add_argument("--objects", default="", help="objects on the table: 'red cup, blue ball'")
+    p.add_argument("--engine", default="pocketsphinx", choices=[e for e in ENGINES
+                                                               if e != "online"],
+                   help="speech engine (default: pocketsphinx grammar)")
+    p.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    p.set_defaults(func=run)

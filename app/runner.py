@@ -1,0 +1,133 @@
+"""The tick runner: ticks a tree against a HAL, snapshots it, and writes the run record.
+
+Lockstep (scripted runs): each ``step()`` ticks once, then advances sim time by one tick
+period, so a run is as fast as the CPU allows and the same for the same seed. The console
+calls ``step(advance=False)`` from a worker while the world runs in real-time pacing.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import py_trees
+from py_trees.common import Status
+
+from app.record import RunRecord
+from behaviors.safety.behaviour import safety_board
+
+TICK_PERIOD_S = 0.02  # 50 Hz: a pull is noticed within 20 ms
+
+# list-valued blackboard keys whose new items become events of the run record
+EVENT_KEYS = {
+    "/dialogue/turns": "dialogue",
+    "/grasp/attempts": "grasp_attempt",
+}
+
+
+@dataclass
+class BehaviourSnapshot:
+    id: str
+    name: str
+    depth: int
+    kind: str
+    status: str
+    feedback: str
+    running_s: float
+
+
+@dataclass
+class TickSnapshot:
+    number: int
+    sim_time: float
+    root_status: str
+    behaviours: list[BehaviourSnapshot] = field(default_factory=list)
+
+
+def _kind(b: py_trees.behaviour.Behaviour) -> str:
+    if isinstance(b, py_trees.composites.Sequence):
+        return "sequence"
+    if isinstance(b, py_trees.composites.Selector):
+        return "selector"
+    if isinstance(b, py_trees.composites.Parallel):
+        return "parallel"
+    if isinstance(b, py_trees.decorators.Decorator):
+        return "decorator"
+    return "behaviour"
+
+
+class TreeRunner:
+    def __init__(self, root: py_trees.behaviour.Behaviour, hal, record: RunRecord | None = None,
+                 tick_period_s: float = TICK_PERIOD_S) -> None:
+        self.tree = py_trees.trees.BehaviourTree(root)
+        self.hal = hal
+        self.record = record
+        self.tick_period_s = tick_period_s
+        self.ticks = 0
+        self.last: TickSnapshot | None = None
+        self._running_since: dict[str, float] = {}
+        self._seen: dict[str, int] = {}
+        self.board = safety_board()
+        self.tree.setup(timeout=15.0, hal=hal)
+
+    @property
+    def root(self) -> py_trees.behaviour.Behaviour:
+        return self.tree.root
+
+    @property
+    def done(self) -> bool:
+        return self.ticks > 0 and self.root.status in (Status.SUCCESS, Status.FAILURE)
+
+    def step(self, advance: bool = True) -> TickSnapshot:
+        """One tick, its snapshot and record lines; then one tick period of sim time."""
+        self.tree.tick()
+        self.ticks += 1
+        now = self.hal.now()
+        snap = self.snapshot(now)
+        if self.record is not None:
+            self.record.tick(snap.number, now, [vars(b) for b in snap.behaviours])
+            self._record_new_events(now)
+        self.last = snap
+        if advance:
+            self.hal.advance(self.tick_period_s)
+        return snap
+
+    def snapshot(self, now: float) -> TickSnapshot:
+        snap = TickSnapshot(self.ticks, now, self.root.status.value)
+        self._walk(self.root, 0, now, snap.behaviours)
+        return snap
+
+    def _walk(self, b, depth: int, now: float, out: list) -> None:
+        key = str(b.id)
+        if b.status == Status.RUNNING:
+            self._running_since.setdefault(key, now)
+        else:
+            self._running_since.pop(key, None)
+        since = self._running_since.get(key)
+        out.append(BehaviourSnapshot(key, b.name, depth, _kind(b), b.status.value,
+                                     b.feedback_message or "",
+                                     round(now - since, 3) if since is not None else 0.0))
+        for child in b.children:  # a decorator lists its child here too
+            self._walk(child, depth + 1, now, out)
+
+    def _record_new_events(self, now: float) -> None:
+        storage = py_trees.blackboard.Blackboard.storage
+        for key, kind in EVENT_KEYS.items():
+            items = storage.get(key) or []
+            for item in items[self._seen.get(key, 0):]:
+                self.record.event(now, kind, data=item)
+            self._seen[key] = len(items)
+        status = self.board.get("/safety/status")
+        seen = self._seen.get("safety", 0)
+        for ev in status.events[seen:]:
+            self.record.event(ev.t, "safety", kind=ev.kind, message=ev.message)
+        self._seen["safety"] = len(status.events)
+
+    def shutdown(self) -> None:
+        """Invalidate whatever is still running (its behaviours stop their motions)."""
+        self.root.stop(Status.INVALID)
+
+
+def reset_blackboard() -> None:
+    """A run starts from an empty blackboard (py_trees keeps one per process)."""
+    py_trees.blackboard.Blackboard.clear()
+

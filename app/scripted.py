@@ -1,0 +1,164 @@
+"""One scripted tree run: a scenario, in sim time, headless, with a run record and a summary
+whose keys ../shared/spec/scenario.md fixes."""
+
+from __future__ import annotations
+
+import dataclasses
+import time
+from pathlib import Path
+from typing import Callable
+
+import numpy as np
+import py_trees
+
+from app.record import RunRecord
+from app.runner import TreeRunner, reset_blackboard
+from app.scenario import Scenario
+from behaviors.safety.behaviour import press_estop
+from hardware.hal import build_hal
+from hardware.interfaces import HardwareError
+from hardware.profile import Profile
+from trees.handover import create_pick_and_handover_tree
+
+MAX_SIM_S = 150.0
+SETTLE_S = 1.0  # after the tree ends, let the world settle before it is scored
+
+
+def _speech_config(scenario: Scenario) -> dict:
+    """The person's lines, in order: the scenario plays the person."""
+    entries = []
+    for entry in scenario.dialogue:
+        if "audio" in entry:
+            entries.append({"audio": str(scenario.audio_path(entry))})
+        else:
+            entries.append(dict(entry))
+    return {"backend": "text", "entries": entries}
+
+
+def run_scenario(scenario: Scenario, profile: Profile, seed: int | None = None,
+                 record_dir: Path = Path("runs"), progress: Callable[[str], None] | None = None
+                 ) -> dict:
+    seed = scenario.seed if seed is None else seed
+    reset_blackboard()
+    devices = dict(profile.devices)
+    devices["speech_in"] = _speech_config(scenario)
+    devices["speech_out"] = {**devices.get("speech_out", {"backend": "console"}),
+                             "sim_clock": True, "stream": "none"}
+    profile = dataclasses.replace(profile, devices=devices)
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    record_path = record_dir / f"{stamp}-{scenario.path.stem}-seed{seed}.jsonl"
+    record = RunRecord(record_path, {"scenario": str(scenario.path), "name": scenario.name,
+                                     "seed": seed, "profile": profile.name})
+    wall0 = time.monotonic()
+    hal = build_hal(profile, scene=scenario.scene(seed), human=scenario.human, seed=seed)
+    summary = {"scenario": scenario.name, "seed": seed, "outcome": "failed",
+               "expected": scenario.expect_outcome, "passed": False, "object": None,
+               "sim_time_s": 0.0, "wall_time_s": 0.0, "ticks": 0, "grasp_attempts": 0,
+               "release_latency_ms": None, "max_contact_force_n": 0.0,
+               "min_human_distance_m": None, "record": str(record_path)}
+    reason = ""
+    runner = None
+    try:
+        hal.connect()
+        runner = TreeRunner(create_pick_and_handover_tree(), hal, record)
+        events = list(scenario.events)
+        last_feedback: dict[str, str] = {}
+        max_force, min_dist = 0.0, None
+        while not runner.done and hal.now() < MAX_SIM_S:
+            while events and events[0]["at"] <= hal.now():
+                _apply_event(events.pop(0), hal, record)
+            snap = runner.step()
+            status = py_trees.blackboard.Blackboard.storage.get("/safety/status")
+            if status is not None:
+                max_force = max(max_force, status.contact_force_n)
+                if status.separation and status.separation.distance_m is not None:
+                    d = status.separation.distance_m
+                    min_dist = d if min_dist is None else min(min_dist, d)
+            if progress:
+                for b in snap.behaviours:
+                    if b.kind == "behaviour" and b.status == "RUNNING" and \
+                            last_feedback.get(b.id) != b.feedback and b.feedback:
+                        progress(f"{snap.sim_time:7.2f} s  {b.name}: {b.feedback}")
+                        last_feedback[b.id] = b.feedback
+        if not runner.done:
+            reason = f"no outcome within {MAX_SIM_S:.0f} s of sim time"
+            runner.shutdown()
+        hal.advance(SETTLE_S)
+        summary.update(max_contact_force_n=round(max_force, 2),
+                       min_human_distance_m=None if min_dist is None else round(min_dist, 3))
+        summary.update(_outcome(runner, hal, scenario, reason))
+    except HardwareError as exc:
+        reason = f"device fault: {exc}"
+        record.event(hal.now(), "error", message=reason)
+        summary["reason"] = reason
+        _safe_stop(hal)
+    finally:
+        summary["sim_time_s"] = round(hal.now(), 3)
+        summary["wall_time_s"] = round(time.monotonic() - wall0, 3)
+        summary["ticks"] = runner.ticks if runner else 0
+        summary["passed"] = summary["outcome"] == scenario.expect_outcome and (
+            scenario.expect_object is None or summary["object"] == scenario.expect_object)
+        record.event(hal.now(), "outcome", **summary)
+        record.close()
+        hal.disconnect()
+    return summary
+
+
+def _apply_event(event: dict, hal, record: RunRecord) -> None:
+    if event.get("estop"):
+        press_estop(hal, "operator (scenario event)")
+        record.event(hal.now(), "estop", source="scenario")
+    elif "human_to" in event:
+        hal.world.walk_human_to(tuple(event["human_to"]))
+        record.event(hal.now(), "human_to", position=event["human_to"])
+
+
+def _safe_stop(hal) -> None:
+    try:
+        hal.arm.stop()
+    except HardwareError:
+        pass  # the arm itself is gone; nothing more can be commanded
+
+
+def _outcome(runner: TreeRunner, hal, scenario: Scenario, reason: str) -> dict:
+    """The tree's outcome, checked against what really happened in the world."""
+    board = py_trees.blackboard.Blackboard.storage
+    claimed = board.get("/task/outcome")
+    safety = board.get("/safety/status")
+    target = board.get("/task/target")
+    attempts = board.get("/grasp/attempts") or []
+    result = board.get("/handover/result")
+    out = {"grasp_attempts": len(attempts),
+           "release_latency_ms": result.release_latency_ms if result and result.taken else None}
+    if safety is not None and safety.stopped:
+        claimed = "aborted"
+        reason = reason or safety.reason
+    elif claimed is None:
+        claimed = "delivered" if runner.root.status.value == "SUCCESS" else "failed"
+    obj = {"kind": target.kind, "color": target.color} if target is not None else None
+    truth = hal.world.object_truth() if hal.world is not None else None
+    if truth is not None:
+        in_hand = [t for t in truth if t["held_by_human"]]
+        if claimed == "delivered":
+            gripper_open = hal.gripper.width() > 0.06
+            dropped = [t for t in truth if t["position"][2] < -0.05]
+            if not in_hand or not gripper_open or dropped:
+                reason = "the tree reported delivered, but the object is not in the person's hand"
+                claimed = "failed"
+            else:
+                obj = {"kind": in_hand[0]["kind"], "color": in_hand[0]["color"]}
+        elif claimed == "not_taken":
+            on_table = [t for t in truth if abs(t["com"][2]) < 0.15 and not t["held_by_human"]]
+            if len(on_table) != len(truth) or hal.gripper.is_grasped():
+                reason = "not taken, but the object was not put back on the table"
+                claimed = "failed"
+        elif claimed in ("declined", "not_found") and hal.gripper.is_grasped():
+            reason = f"{claimed}, but the robot still holds an object"
+            claimed = "failed"
+        if np.any([t["position"][2] < -0.05 for t in truth]):
+            reason = reason or "an object fell off the table"
+    out["outcome"] = claimed
+    out["object"] = obj if claimed == "delivered" else None
+    if reason:
+        out["reason"] = reason
+    return out

@@ -1,0 +1,191 @@
+"""Safety behaviours. They sit in a non-memory sequence above the task, so they run first on
+every tick; a FAILURE here invalidates the task (whose behaviours then stop their motions)."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import py_trees
+from py_trees.common import Access, Status
+
+from behaviors.safety.zones import Separation, allowed_speed
+from hardware.interfaces import HardwareError
+
+
+@dataclass
+class SafetyEvent:
+    t: float
+    kind: str  # estop | force_limit | zone | device_fault | reset
+    message: str
+
+
+@dataclass
+class SafetyStatus:
+    """What the console shows: the zone, the separation and the speed the arm may have."""
+
+    separation: Separation | None = None
+    contact_force_n: float = 0.0
+    stopped: bool = False
+    reason: str = ""
+    events: list[SafetyEvent] = field(default_factory=list)
+
+
+def _board(name: str, keys: dict[str, Access]) -> py_trees.blackboard.Client:
+    board = py_trees.blackboard.Client(name=name)
+    for key, access in keys.items():
+        board.register_key(key=key, access=access)
+    return board
+
+
+def safety_board() -> py_trees.blackboard.Client:
+    """The keys the safety layer shares with the task, the console and the runner."""
+    board = _board("safety", {k: Access.WRITE for k in (
+        "/safety/estop", "/safety/stop_requested", "/safety/status", "/safety/presenting")})
+    for key, default in (("/safety/estop", ""), ("/safety/stop_requested", False),
+                         ("/safety/presenting", False), ("/safety/status", SafetyStatus())):
+        if not board.exists(key):
+            board.set(key, default)
+    return board
+
+
+def press_estop(hal, reason: str) -> None:
+    """The emergency stop: the arm holds from the next control period on, and the guard
+    keeps the task stopped until a deliberate ``reset_estop``."""
+    try:
+        hal.arm.stop()
+    finally:
+        board = safety_board()
+        if not board.get("/safety/estop"):
+            board.set("/safety/estop", reason)
+
+
+def reset_estop() -> None:
+    board = safety_board()
+    board.set("/safety/estop", "")
+    board.set("/safety/stop_requested", False)
+
+
+class EmergencyStop(py_trees.behaviour.Behaviour):
+    """FAILURE while the emergency stop is pressed (console, scenario event, or a spoken
+    "stop"); the arm was halted by whoever pressed it, and is halted again here."""
+
+    def __init__(self, name: str = "Emergency stop clear") -> None:
+        super().__init__(name)
+        self.board = safety_board()
+        self.hal = None
+
+    def setup(self, **kwargs) -> None:
+        self.hal = kwargs["hal"]
+
+    def update(self) -> Status:
+        if self.board.get("/safety/stop_requested") and not self.board.get("/safety/estop"):
+            press_estop(self.hal, 'the person said "stop"')
+            _log(self.board, self.hal, "estop", 'the person said "stop"')
+        reason = self.board.get("/safety/estop")
+        if reason:
+            if not self.board.get("/safety/status").stopped:
+                status = self.board.get("/safety/status")
+                status.stopped, status.reason = True, f"emergency stop: {reason}"
+                _log(self.board, self.hal, "estop", reason)
+            self.feedback_message = f"EMERGENCY STOP ({reason}): reset to continue"
+            return Status.FAILURE
+        self.feedback_message = "clear"
+        return Status.SUCCESS
+
+
+class ContactForceLimit(py_trees.behaviour.Behaviour):
+    """FAILURE (and the arm stopped) once the wrist F/T sensor or the arm's external wrench
+    estimate exceeds the profile's contact force limit."""
+
+    def __init__(self, name: str = "Contact force within limit") -> None:
+        super().__init__(name)
+        self.board = safety_board()
+        self.hal = None
+        self.tripped = ""
+
+    def setup(self, **kwargs) -> None:
+        self.hal = kwargs["hal"]
+        self.limit = self.hal.profile.safety.max_contact_force_n
+
+    def update(self) -> Status:
+        if self.tripped:
+            self.feedback_message = self.tripped
+            return Status.FAILURE
+        try:
+            ft = self.hal.ft_sensor.wrench().force_norm
+            ext = self.hal.arm.external_wrench()
+        except HardwareError as exc:
+            return self._trip(f"force sensing lost: {exc}", "device_fault")
+        force = max(ft, ext.force_norm if ext is not None else 0.0)
+        self.board.get("/safety/status").contact_force_n = force
+        if force > self.limit:
+            return self._trip(f"contact force {force:.0f} N above the {self.limit:.0f} N limit",
+                              "force_limit")
+        self.feedback_message = f"{force:.1f} N (limit {self.limit:.0f} N)"
+        return Status.SUCCESS
+
+    def _trip(self, message: str, kind: str) -> Status:
+        try:
+            self.hal.arm.stop()
+        except HardwareError:
+            pass  # the arm is what failed: nothing more to command
+        self.tripped = message
+        status = self.board.get("/safety/status")
+        status.stopped, status.reason = True, message
+        _log(self.board, self.hal, kind, message)
+        self.feedback_message = message
+        return Status.FAILURE
+
+
+class SpeedAndSeparation(py_trees.behaviour.Behaviour):
+    """Caps the arm's TCP speed by the person's distance to the TCP (always SUCCESS: a
+    protective stop pauses the motion, which resumes when the person steps back)."""
+
+    def __init__(self, name: str = "Speed and separation") -> None:
+        super().__init__(name)
+        self.board = safety_board()
+        self.hal = None
+        self.applied: float | None = None
+
+    def setup(self, **kwargs) -> None:
+        self.hal = kwargs["hal"]
+        self.limits = self.hal.profile.safety
+
+    def update(self) -> Status:
+        try:
+            human = self.hal.human.human_state()
+            tcp = self.hal.arm.ee_pose()[:3, 3]
+        except HardwareError as exc:  # nobody tracked: treat as close by
+            human, tcp = None, None
+            self.feedback_message = f"person sensing lost: {exc}"
+        distance = None
+        if human is not None and human.body_position is not None:
+            distance = float(np.linalg.norm(human.body_position[:2] - tcp[:2]))
+        sep = allowed_speed(distance, self.limits, bool(self.board.get("/safety/presenting")))
+        status = self.board.get("/safety/status")
+        if status.separation is None or status.separation.zone != sep.zone:
+            _log(self.board, self.hal, "zone", f"{sep.zone.value} zone "
+                 f"({'?' if distance is None else f'{distance:.2f} m'}): {sep.reason}")
+        status.separation = sep
+        if self.applied is None or abs(self.applied - sep.allowed_speed_mps) > 1e-6:
+            try:
+                self.hal.arm.set_speed_limit(sep.allowed_speed_mps)
+                self.applied = sep.allowed_speed_mps
+            except HardwareError as exc:
+                self.feedback_message = f"cannot cap the arm's speed: {exc}"
+                return Status.FAILURE
+        if human is not None:
+            self.feedback_message = sep.reason + (f", {distance:.2f} m" if distance else "")
+        return Status.SUCCESS
+
+
+def _log(board, hal, kind: str, message: str) -> None:
+    board.get("/safety/status").events.append(SafetyEvent(hal.now(), kind, message))
+
+
+def create_safety_guard() -> py_trees.composites.Sequence:
+    """The guard: evaluated first on every tick (memory=False)."""
+    guard = py_trees.composites.Sequence("Safety", memory=False)
+    guard.add_children([EmergencyStop(), ContactForceLimit(), SpeedAndSeparation()])
+    return guard
