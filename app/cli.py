@@ -14,6 +14,10 @@ COMMAND_MODULES = [
     "app.commands.profiles",
     "app.commands.hw",
     "app.commands.bench",
+    "app.commands.parse",
+    "app.commands.transcribe",
+    "app.commands.say",
+    "app.commands.run",
 ]
 
 

@@ -9,6 +9,7 @@ from dataclasses import dataclass, field
 # name -> module; a benchmark is listed when it measures something real
 BENCHES = {
     "sim": "bench.sim",
+    "dialogue": "bench.dialogue",
 }
 
 

@@ -49,7 +49,7 @@ def run(args: argparse.Namespace) -> int:
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("parse", help="parse one utterance into intent and slots",
-                              description=__doc__.splitlines()[0])
+                              description=(__doc__ or "").split(":", 1)[-1].strip().replace("``", ""))
     p.add_argument("text", help="the utterance, e.g. 'bring me the red cup'")
     p.add_argument("--objects", default="", help="objects on the table: 'red cup, blue ball'")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")

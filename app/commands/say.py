@@ -41,7 +41,7 @@ def run(args: argparse.Namespace) -> int:
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("say", help="speak a sentence (or write it to a WAV file)",
-                              description=__doc__.splitlines()[0])
+                              description=(__doc__ or "").split(":", 1)[-1].strip().replace("``", ""))
     p.add_argument("text", help="the sentence")
     p.add_argument("--out", default=None, help="write a WAV file instead of playing")
     p.add_argument("--voice", default=None, help="espeak-ng voice, e.g. en-us, en-gb")

@@ -40,7 +40,7 @@ def run(args: argparse.Namespace) -> int:
 
 def register(subparsers) -> None:
     p = subparsers.add_parser("transcribe", help="recognise a WAV file offline, then parse it",
-                              description=__doc__.splitlines()[0])
+                              description=(__doc__ or "").split(":", 1)[-1].strip().replace("``", ""))
     p.add_argument("wav", help="a WAV file (PCM, 8-192 kHz; resampled to 16 kHz)")
     p.add_argument("--objects", default="", help="objects on the table: 'red cup, blue ball'")
     p.add_argument("--engine", default="pocketsphinx", choices=[e for e in ENGINES

@@ -328,9 +328,9 @@ def parse(text: str, kinds: Iterable[str] = ()) -> Parse:
     )
     if stopping:
         return Parse("stop", said_kind, said_color, t)
-    if any(_has(t, p) for p in _CANCEL_PHRASES) and not (has_slot and _has(t, "instead")):
-        if not (_has(t, "nothing") and has_slot):
-            return Parse("cancel", said_kind, said_color, t)
+    cancelling = any(_has(t, p) for p in _CANCEL_PHRASES)
+    if cancelling and not (has_slot and (_has(t, "instead") or _has(t, "nothing"))):
+        return Parse("cancel", said_kind, said_color, t)
     if not has_slot and any(_has(t, p) for p in _WEAK_STOP_PHRASES):
         return Parse("stop", None, None, t)
 

@@ -1,0 +1,314 @@
+"""SpeechInput backends: ``text`` (a queue), ``wav`` (WAV files) and ``microphone``.
+
+All follow the HAL contract: ``listen(timeout_s)`` starts and returns at once, ``poll()``
+returns the :class:`Heard` once there is one. Silence is reported, not hidden: when the timeout
+passes with nothing said, ``poll()`` returns ``Heard(text="", confidence=0.0,
+source="timeout")``. Time comes from ``clock`` (seconds), so a lockstep run can pass sim time.
+"""
+
+from __future__ import annotations
+
+import collections
+import threading
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+from hardware.audio.engines import Engine
+from hardware.audio.wavio import AudioFileError, read_wav
+from hardware.interfaces import (
+    ConnectionFailed,
+    DeviceFault,
+    DeviceNotConnected,
+    Heard,
+    SpeechInput,
+)
+
+Clock = Callable[[], float]
+
+
+def timeout_heard() -> Heard:
+    """What ``poll()`` returns when nobody spoke before the timeout."""
+    return Heard("", 0.0, 0.0, "timeout")
+
+
+class _Base(SpeechInput):
+    def __init__(self, clock: Clock | None = None) -> None:
+        self._clock = clock or time.monotonic
+        self._connected = False
+        self._deadline: float | None = None
+        self._result: Heard | None = None
+        self._vocabulary: list[str] = []
+
+    def connect(self) -> None:
+        self._connected = True
+
+    def disconnect(self) -> None:
+        self.cancel() if self._connected else None
+        self._connected = False
+
+    @property
+    def is_connected(self) -> bool:
+        return self._connected
+
+    def _check(self) -> None:
+        if not self._connected:
+            raise DeviceNotConnected(f"{self.name} is not connected")
+
+    def set_vocabulary(self, words: list[str]) -> None:
+        self._vocabulary = list(words)
+
+    def cancel(self) -> None:
+        self._deadline = None
+        self._result = None
+
+
+class TextSpeechInput(_Base):
+    """Utterances typed in the console or scripted by a scenario, one per ``listen``.
+
+    Entries are strings, ``{"say": text}``, ``{"silent": True}`` (the listen times out) or
+    ``{"audio": path}`` (decoded with ``engine``). When the queue is empty every listen is
+    silent, unless ``wait_for_input`` (the console) keeps it open until ``feed`` is called.
+    """
+
+    name = "speech_in.text"
+
+    def __init__(self, entries: list | None = None, clock: Clock | None = None,
+                 engine: Engine | None = None, wait_for_input: bool = False) -> None:
+        super().__init__(clock)
+        self._queue: collections.deque = collections.deque(entries or [])
+        self._lock = threading.Lock()
+        self._engine = engine
+        self._wait = wait_for_input
+        self._current = None
+        self._listening = False
+
+    def feed(self, entry) -> None:
+        """Add an utterance (thread-safe; the console's input box calls this)."""
+        with self._lock:
+            self._queue.append(entry)
+
+    def pending(self) -> int:
+        with self._lock:
+            return len(self._queue)
+
+    def listen(self, timeout_s: float) -> None:
+        self._check()
+        self._deadline = self._clock() + max(0.0, timeout_s)
+        self._result = None
+        self._listening = True
+        self._current = None
+
+    def _take(self):
+        with self._lock:
+            return self._queue.popleft() if self._queue else None
+
+    def poll(self) -> Heard | None:
+        self._check()
+        if self._result is not None:
+            return self._result
+        if not self._listening:
+            return None
+        if self._current is None:
+            self._current = self._take()
+            if self._current is None and not self._wait:
+                self._current = {"silent": True}
+        entry = self._current
+        if entry is None or (isinstance(entry, dict) and entry.get("silent")):
+            if self._deadline is not None and self._clock() >= self._deadline:
+                self._finish(timeout_heard())
+            return self._result
+        self._finish(self._entry_to_heard(entry))
+        return self._result
+
+    def _finish(self, heard: Heard) -> None:
+        self._result = heard
+        self._listening = False
+
+    def _entry_to_heard(self, entry) -> Heard:
+        if isinstance(entry, str):
+            return Heard(entry, 1.0, 0.0, "text")
+        if isinstance(entry, dict) and "say" in entry:
+            return Heard(str(entry["say"]), 1.0, 0.0, "text")
+        if isinstance(entry, dict) and "audio" in entry:
+            if self._engine is None:
+                raise DeviceFault("an audio entry needs a speech engine (backend 'text' has none)")
+            pcm, _ = read_wav(entry["audio"])
+            self._engine.set_vocabulary(self._vocabulary)
+            return self._engine.recognize(pcm)
+        raise DeviceFault(f"unknown dialogue entry {entry!r}")
+
+    def cancel(self) -> None:
+        super().cancel()
+        self._listening = False
+        self._current = None
+
+
+class _Worker:
+    """Runs one blocking job in a daemon thread; the result (or error) is collected by poll."""
+
+    def __init__(self, fn: Callable[[], Heard]) -> None:
+        self.result: Heard | None = None
+        self.error: Exception | None = None
+        self.cancelled = False
+        self.thread = threading.Thread(target=self._run, args=(fn,), daemon=True)
+        self.thread.start()
+
+    def _run(self, fn: Callable[[], Heard]) -> None:
+        try:
+            self.result = fn()
+        except Exception as exc:  # noqa: BLE001 - handed to poll(), raised as a HAL error
+            self.error = exc
+
+
+class WavSpeechInput(_Base):
+    """Each ``listen`` takes the next WAV file from ``files`` and decodes it in a worker
+    thread; no files left means silence. ``None`` in the list is a silent turn."""
+
+    name = "speech_in.wav"
+
+    def __init__(self, engine: Engine, files: list[str | Path | None] | None = None,
+                 clock: Clock | None = None) -> None:
+        super().__init__(clock)
+        self.engine = engine
+        self._files: collections.deque = collections.deque(files or [])
+        self._worker: _Worker | None = None
+
+    def add_file(self, path: str | Path | None) -> None:
+        self._files.append(path)
+
+    def connect(self) -> None:
+        if hasattr(self.engine, "warm_up"):
+            try:
+                self.engine.warm_up()
+            except ConnectionFailed:
+                raise
+            except Exception as exc:  # noqa: BLE001 - vendor load errors
+                raise ConnectionFailed(f"{self.name}: speech engine failed to load: {exc}") from None
+        super().connect()
+
+    def listen(self, timeout_s: float) -> None:
+        self._check()
+        self._deadline = self._clock() + max(0.0, timeout_s)
+        self._result = None
+        path = self._files.popleft() if self._files else None
+        if path is None:
+            self._worker = None
+            return
+        vocab = list(self._vocabulary)
+
+        def job() -> Heard:
+            pcm, _ = read_wav(path)
+            self.engine.set_vocabulary(vocab)
+            return self.engine.recognize(pcm)
+
+        self._worker = _Worker(job)
+
+    def poll(self) -> Heard | None:
+        self._check()
+        if self._result is not None:
+            return self._result
+        w = self._worker
+        if w is None:
+            if self._deadline is not None and self._clock() >= self._deadline:
+                self._result = timeout_heard()
+                self._deadline = None
+            return self._result
+        if w.thread.is_alive():
+            return None
+        self._worker = None
+        if isinstance(w.error, AudioFileError):
+            raise DeviceFault(str(w.error))
+        if w.error is not None:
+            raise DeviceFault(f"{self.name}: {w.error}")
+        self._result = w.result
+        return self._result
+
+    def cancel(self) -> None:
+        super().cancel()
+        if self._worker is not None:
+            self._worker.cancelled = True
+        self._worker = None
+
+
+class MicrophoneSpeechInput(_Base):
+    """SpeechRecognition's ``Microphone`` (PyAudio) with ambient-noise calibration at connect;
+    captured audio is decoded with ``engine``. Fails with ConnectionFailed when there is no
+    PyAudio or no input device, so the caller can fall back to typed input."""
+
+    name = "speech_in.microphone"
+
+    def __init__(self, engine: Engine, device_index: int | None = None,
+                 calibrate_s: float = 1.0, phrase_limit_s: float = 8.0,
+                 clock: Clock | None = None) -> None:
+        super().__init__(clock)
+        self.engine = engine
+        self.device_index = device_index
+        self.calibrate_s = calibrate_s
+        self.phrase_limit_s = phrase_limit_s
+        self._sr = None
+        self._mic = None
+        self._recognizer = None
+        self._worker: _Worker | None = None
+
+    def connect(self) -> None:
+        try:
+            import speech_recognition as sr
+        except ImportError:
+            raise ConnectionFailed("microphone needs the SpeechRecognition package") from None
+        try:
+            mic = sr.Microphone(device_index=self.device_index, sample_rate=16000)
+        except AttributeError as exc:  # SpeechRecognition's way of saying "no PyAudio"
+            raise ConnectionFailed(
+                f"no microphone: {exc} (install PyAudio and portaudio, or use the 'text' "
+                "speech input)") from None
+        except OSError as exc:
+            raise ConnectionFailed(f"no microphone: {exc}") from None
+        rec = sr.Recognizer()
+        try:
+            with mic as source:
+                rec.adjust_for_ambient_noise(source, duration=self.calibrate_s)
+        except Exception as exc:  # noqa: BLE001 - PyAudio errors for a missing device
+            raise ConnectionFailed(f"no usable microphone: {exc}") from None
+        if hasattr(self.engine, "warm_up"):
+            self.engine.warm_up()
+        self._sr, self._mic, self._recognizer = sr, mic, rec
+        super().connect()
+
+    def listen(self, timeout_s: float) -> None:
+        self._check()
+        self._result = None
+        sr, mic, rec = self._sr, self._mic, self._recognizer
+        vocab = list(self._vocabulary)
+
+        def job() -> Heard:
+            import numpy as np
+
+            try:
+                with mic as source:
+                    audio = rec.listen(source, timeout=timeout_s,
+                                       phrase_time_limit=self.phrase_limit_s)
+            except sr.WaitTimeoutError:
+                return timeout_heard()
+            pcm = np.frombuffer(audio.get_raw_data(convert_rate=16000, convert_width=2), "<i2")
+            self.engine.set_vocabulary(vocab)
+            return self.engine.recognize(pcm)
+
+        self._worker = _Worker(job)
+
+    def poll(self) -> Heard | None:
+        self._check()
+        if self._result is not None:
+            return self._result
+        w = self._worker
+        if w is None or w.thread.is_alive():
+            return None
+        self._worker = None
+        if w.error is not None:
+            raise DeviceFault(f"{self.name}: {w.error}")
+        self._result = w.result
+        return self._result
+
+    def cancel(self) -> None:
+        super().cancel()
+        self._worker = None  # the capture thread ends at its own timeout; its result is dropped

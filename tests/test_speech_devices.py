@@ -1,0 +1,391 @@
+"""Speech devices: WAV round trip through espeak-ng and the recogniser, and bad input (corrupted,
+empty, wrong-rate WAV; no microphone; no espeak-ng; no sound device) with its fallback."""
+
+from __future__ import annotations
+
+import json
+import os
+import stat
+import time
+import wave
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import app.cli
+from app.commands import parse as parse_cmd
+from app.commands import say as say_cmd
+from app.commands import transcribe as transcribe_cmd
+from hardware.audio import make_speech_input, make_speech_output
+from hardware.audio import outputs as outputs_mod
+from hardware.audio.grammar import build_jsgf, grammar_regex, in_grammar
+from hardware.audio.inputs import MicrophoneSpeechInput, TextSpeechInput, WavSpeechInput
+from hardware.audio.outputs import Pyttsx3SpeechOutput, synthesize_wav
+from hardware.audio.wavio import AudioFileError, read_wav, write_wav
+from hardware.interfaces import ConnectionFailed, DeviceFault, DeviceNotConnected
+
+
+def _espeak_available() -> bool:
+    try:
+        with outputs_mod._PYTTSX3_LOCK:
+            outputs_mod._pyttsx3_engine()
+        return True
+    except ConnectionFailed:
+        return False
+
+
+needs_espeak = pytest.mark.skipif(not _espeak_available(), reason="espeak-ng not installed")
+
+
+@pytest.fixture
+def cli(monkeypatch):
+    """app.cli.main with just this stage's commands registered."""
+    monkeypatch.setattr(app.cli, "COMMAND_MODULES", ["app.commands.parse",
+                                                     "app.commands.transcribe",
+                                                     "app.commands.say"])
+    return app.cli.main
+
+
+def _wait(dev, limit_s: float = 20.0):
+    end = time.monotonic() + limit_s
+    while time.monotonic() < end:
+        heard = dev.poll()
+        if heard is not None:
+            return heard
+        time.sleep(0.01)
+    raise AssertionError("no result")
+
+
+# ---------------------------------------------------------------- round trip
+
+
+@needs_espeak
+@pytest.mark.parametrize("text,objects,expected", [
+    ("bring me the red cup", "red cup, blue ball", ("request", "cup", "red", 0)),
+    ("hand me the blue ball", "red cup, blue ball", ("request", "ball", "blue", 1)),
+    ("yes", "", ("yes", None, None, None)),
+    ("stop", "", ("stop", None, None, None)),
+])
+def test_wav_round_trip(tmp_path, cli, capsys, text, objects, expected) -> None:
+    wav = tmp_path / "said.wav"
+    # PocketSphinx's model is American English: with espeak-ng's British default voice a
+    # fast "stop" is heard as "help" (see the bench for accuracy across voices).
+    assert cli(["say", text, "--out", str(wav), "--voice", "en-us", "--rate", "160"]) == 0
+    assert wav.is_file() and wav.stat().st_size > 1000
+    capsys.readouterr()
+    assert cli(["transcribe", str(wav), "--objects", objects, "--json"]) == 0
+    out = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert out["text"] == text
+    assert (out["intent"], out["kind"], out["color"], out["target"]) == expected
+    assert 0 < out["decode_s"] < 2.0
+
+
+@needs_espeak
+def test_pyttsx3_file_traps(tmp_path, capfd) -> None:
+    a, b = tmp_path / "a.wav", tmp_path / "b.wav"
+    synthesize_wav("yes", a)
+    size_a = a.stat().st_size
+    synthesize_wav("bring me the purple bottle please", b)
+    assert a.stat().st_size == size_a  # the second sentence did not overwrite the first file
+    assert b.stat().st_size > size_a
+    assert "Audio saved" not in capfd.readouterr().out
+
+
+@needs_espeak
+def test_wav_backend_decodes_files_and_times_out(tmp_path) -> None:
+    wav = tmp_path / "yes.wav"
+    synthesize_wav("yes please", wav)
+    clock = [0.0]
+    dev = make_speech_input({"backend": "wav", "files": [str(wav)]}, clock=lambda: clock[0])
+    with pytest.raises(DeviceNotConnected):
+        dev.listen(1.0)
+    dev.connect()
+    dev.listen(1.0)
+    heard = _wait(dev)
+    assert heard.text == "yes please" and heard.confidence > 0.5
+    dev.listen(1.0)  # no files left: silence
+    assert dev.poll() is None
+    clock[0] = 2.0
+    assert dev.poll().source == "timeout"
+    dev.disconnect()
+
+
+@needs_espeak
+def test_text_backend_audio_entry(tmp_path) -> None:
+    wav = tmp_path / "no.wav"
+    synthesize_wav("no thanks", wav)
+    dev = make_speech_input({"backend": "text", "entries": [{"audio": str(wav)}, "typed"]})
+    dev.connect()
+    dev.listen(1.0)
+    assert dev.poll().text == "no thanks"
+    dev.listen(1.0)
+    assert dev.poll().text == "typed"
+
+
+# ---------------------------------------------------------------- bad WAV input
+
+
+def _tone(rate: int, seconds: float = 0.5) -> np.ndarray:
+    t = np.arange(int(rate * seconds)) / rate
+    return (8000 * np.sin(2 * np.pi * 220 * t)).astype(np.int16)
+
+
+def test_missing_wav(cli, capsys, tmp_path) -> None:
+    assert cli(["transcribe", str(tmp_path / "nope.wav")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "no such file" in err[0]
+
+
+def test_empty_wav_file(cli, capsys, tmp_path) -> None:
+    empty = tmp_path / "empty.wav"
+    empty.write_bytes(b"")
+    assert cli(["transcribe", str(empty), "--json"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "empty file" in err[0]
+
+
+def test_wav_with_no_samples(cli, capsys, tmp_path) -> None:
+    silent = tmp_path / "nosamples.wav"
+    write_wav(silent, np.zeros(0, np.int16))
+    assert cli(["transcribe", str(silent)]) == 2
+    assert "no audio" in capsys.readouterr().err
+
+
+def test_corrupted_wav(cli, capsys, tmp_path) -> None:
+    bad = tmp_path / "bad.wav"
+    bad.write_bytes(b"RIFF\x00\x00garbage" + os.urandom(200))
+    assert cli(["transcribe", str(bad)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "not a readable WAV file" in err[0]
+
+
+def test_truncated_wav_still_reads_what_is_there(tmp_path) -> None:
+    path = tmp_path / "cut.wav"
+    write_wav(path, _tone(16000, 1.0))
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2 + 1])  # odd length: half a sample at the end
+    pcm, dur = read_wav(path)
+    assert 0.4 < dur < 0.6 and pcm.dtype == np.int16
+
+
+def test_wrong_sample_rate_too_low(cli, capsys, tmp_path) -> None:
+    low = tmp_path / "low.wav"
+    write_wav(low, _tone(4000), rate=4000)
+    assert cli(["transcribe", str(low)]) == 2
+    assert "sample rate 4000 Hz is unusable" in capsys.readouterr().err
+
+
+def test_other_sample_rates_and_stereo_are_converted(tmp_path) -> None:
+    path = tmp_path / "stereo44k.wav"
+    tone = _tone(44100, 0.5)
+    with wave.open(str(path), "wb") as w:
+        w.setnchannels(2)
+        w.setsampwidth(2)
+        w.setframerate(44100)
+        w.writeframes(np.repeat(tone, 2).astype("<i2").tobytes())
+    pcm, dur = read_wav(path)
+    assert abs(dur - 0.5) < 0.01
+    assert abs(len(pcm) - 8000) <= 2
+
+
+def test_wav_backend_reports_bad_file_as_device_fault(tmp_path) -> None:
+    bad = tmp_path / "bad.wav"
+    bad.write_bytes(b"not a wav at all")
+    dev = WavSpeechInput(engine=_NullEngine(), files=[bad])
+    dev._connected = True  # no engine warm-up needed for this check
+    dev.listen(1.0)
+    with pytest.raises(DeviceFault, match="not a readable WAV"):
+        _wait(dev)
+
+
+class _NullEngine:
+    def set_vocabulary(self, words) -> None: ...
+
+    def recognize(self, pcm):  # pragma: no cover - never reached with a bad file
+        raise AssertionError
+
+
+def test_read_wav_errors_are_value_errors(tmp_path) -> None:
+    with pytest.raises(AudioFileError):
+        read_wav(tmp_path / "missing.wav")
+    assert issubclass(AudioFileError, ValueError)
+
+
+# ---------------------------------------------------------------- microphone
+
+
+def test_missing_microphone_fails_clearly() -> None:
+    mic = make_speech_input({"backend": "microphone"})
+    assert isinstance(mic, MicrophoneSpeechInput)
+    try:
+        mic.connect()
+    except ConnectionFailed as exc:
+        assert "microphone" in str(exc)
+        assert not mic.is_connected
+    else:  # pragma: no cover - only on a machine with a real microphone
+        mic.disconnect()
+        pytest.skip("a microphone is present here")
+
+
+def test_text_input_is_the_fallback_for_a_missing_microphone() -> None:
+    dev = make_speech_input({"backend": "text", "wait_for_input": True})
+    dev.connect()
+    dev.listen(60.0)
+    assert dev.poll() is None  # the console keeps listening until the person types...
+    dev.feed("bring me the red cup")
+    assert dev.poll().text == "bring me the red cup"
+    clock = [0.0]
+    dev = make_speech_input({"backend": "text", "wait_for_input": True}, clock=lambda: clock[0])
+    dev.connect()
+    dev.listen(5.0)
+    assert dev.poll() is None
+    clock[0] = 6.0
+    assert dev.poll().source == "timeout"  # ...or until the timeout: silence is reported
+
+
+# ---------------------------------------------------------------- speech output
+
+
+def test_missing_espeak_falls_back_to_console(monkeypatch, capsys) -> None:
+    def no_espeak():
+        raise ConnectionFailed("espeak-ng is not available (libespeak-ng.so.1: cannot open "
+                               "shared object file); install espeak-ng and libespeak-ng1")
+
+    monkeypatch.setattr(outputs_mod, "_pyttsx3_engine", no_espeak)
+    out = Pyttsx3SpeechOutput()
+    out.connect()
+    assert out.audio is False
+    assert "espeak-ng" in out.warnings[0]
+    out.say("Shall I bring you the red cup?")
+    assert out.progress().done
+    assert "robot: Shall I bring you the red cup?" in capsys.readouterr().out
+    strict = Pyttsx3SpeechOutput(fallback=False)
+    with pytest.raises(ConnectionFailed, match="espeak-ng"):
+        strict.connect()
+
+
+def test_say_out_without_espeak_is_bad_input(monkeypatch, cli, capsys, tmp_path) -> None:
+    def no_espeak():
+        raise ConnectionFailed("espeak-ng is not available; install espeak-ng")
+
+    monkeypatch.setattr(outputs_mod, "_pyttsx3_engine", no_espeak)
+    assert cli(["say", "hello", "--out", str(tmp_path / "x.wav")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "espeak-ng" in err[0]
+
+
+def test_no_sound_device_falls_back_to_console(monkeypatch, capsys) -> None:
+    monkeypatch.setattr(outputs_mod, "sound_device_available", lambda: (False, "no sound card"))
+    monkeypatch.setattr(outputs_mod, "_pyttsx3_engine", lambda: object())
+    out = Pyttsx3SpeechOutput()
+    out.connect()
+    assert out.read() == {"audio": False,
+                          "warnings": ["no sound card: speaking on the console instead"]}
+    out.say("hello")
+    assert "robot: hello" in capsys.readouterr().out
+
+
+@needs_espeak
+def test_failing_aplay_is_detected_and_falls_back(monkeypatch, tmp_path, capsys) -> None:
+    fake = tmp_path / "aplay"
+    fake.write_text("#!/bin/sh\necho 'aplay: main:831: audio open error: No such file' >&2\n"
+                    "exit 1\n")
+    fake.chmod(fake.stat().st_mode | stat.S_IEXEC)
+    monkeypatch.setenv("PATH", f"{tmp_path}:{os.environ['PATH']}")
+    monkeypatch.setattr(outputs_mod, "sound_device_available", lambda: (True, ""))
+    out = Pyttsx3SpeechOutput()
+    out.connect()
+    assert out.audio is True
+    out.say("hello there")
+    progress = out.wait(10.0)
+    assert progress.done and progress.errors and "aplay failed" in progress.errors[0]
+    assert out.audio is False  # later sentences go to the console directly
+    assert "robot: hello there" in capsys.readouterr().out
+
+
+def test_sim_clock_makes_speech_take_sim_time() -> None:
+    clock = [0.0]
+    out = make_speech_output({"backend": "console", "stream": "none", "sim_clock": True},
+                             clock=lambda: clock[0])
+    out.connect()
+    out.say("Shall I bring you the red cup?")  # 7 words: 2.8 s at 2.5 words/s
+    assert not out.progress().done
+    clock[0] = 2.0
+    assert not out.progress().done
+    clock[0] = 2.9
+    assert out.progress().done and not out.progress().interrupted
+    out.say("Another sentence")
+    out.interrupt()
+    assert out.progress().interrupted
+
+
+def test_say_empty_text_is_bad_input(cli, capsys) -> None:
+    assert cli(["say", "   "]) == 2
+    assert "nothing to say" in capsys.readouterr().err
+
+
+# ---------------------------------------------------------------- factories and grammar
+
+
+@pytest.mark.parametrize("config,message", [
+    ({"backend": "telepathy"}, "not one of text, wav, microphone"),
+    ({"backend": "wav", "filez": []}, "unknown key(s) filez"),
+    ({"backend": "wav", "engine": "alexa"}, "not one of pocketsphinx"),
+    ({"backend": "wav", "engine": "online"}, "online: true"),
+    ({"backend": "wav", "warps": "fast"}, "warps"),
+])
+def test_speech_input_config_errors(config, message) -> None:
+    with pytest.raises(ValueError, match=message.replace("(", r"\(").replace(")", r"\)")):
+        make_speech_input(config)
+
+
+@pytest.mark.parametrize("config,message", [
+    ({"backend": "espeak"}, "not one of console, pyttsx3"),
+    ({"backend": "console", "voice": "en"}, "unknown key"),
+    ({"backend": "pyttsx3", "rate_wpm": 5}, "rate_wpm"),
+    ({"backend": "console", "stream": "printer"}, "stream"),
+    ({"backend": "console", "sim_clock": True}, "needs the caller to pass a clock"),
+])
+def test_speech_output_config_errors(config, message) -> None:
+    with pytest.raises(ValueError, match=message):
+        make_speech_output(config)
+
+
+def test_grammar_includes_table_words_and_rejects_partial_answers() -> None:
+    jsgf = build_jsgf(["red"], ["cup", "stapler"])
+    assert "<kind> = cup | stapler;" in jsgf
+    regex = grammar_regex(["red"], ["cup", "stapler"])
+    assert in_grammar("could you pass me the red stapler please", regex)
+    assert not in_grammar("bring me the red", regex)
+    assert not in_grammar("", regex)
+
+
+def test_parse_command_json(cli, capsys) -> None:
+    assert cli(["parse", "Bring me the cup", "--objects", "red cup, blue cup", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out == {"intent": "request", "kind": "cup", "color": None, "target": None,
+                   "clarify": "Which cup, the red one or the blue one?"}
+    assert set(out) == {"intent", "kind", "color", "target", "clarify"}
+
+
+def test_parse_command_bad_objects(cli, capsys) -> None:
+    assert cli(["parse", "yes", "--objects", "red"]) == 2
+    assert "--objects" in capsys.readouterr().err
+
+
+def test_text_input_contract() -> None:
+    dev = TextSpeechInput(["hello"])
+    with pytest.raises(DeviceNotConnected):
+        dev.poll()
+    with dev:
+        assert dev.poll() is None  # not listening yet
+        dev.listen(1.0)
+        assert dev.poll().text == "hello"
+    assert not dev.is_connected
+
+
+def test_commands_module_names() -> None:
+    for mod in (parse_cmd, transcribe_cmd, say_cmd):
+        assert callable(mod.register)
+    assert Path(transcribe_cmd.__file__).name == "transcribe.py"
