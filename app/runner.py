@@ -119,7 +119,7 @@ class TreeRunner:
         status = self.board.get("/safety/status")
         seen = self._seen.get("safety", 0)
         for ev in status.events[seen:]:
-            self.record.event(ev.t, "safety", kind=ev.kind, message=ev.message)
+            self.record.event(ev.t, "safety", what=ev.kind, message=ev.message)
         self._seen["safety"] = len(status.events)
 
     def shutdown(self) -> None:

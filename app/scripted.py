@@ -24,15 +24,20 @@ MAX_SIM_S = 150.0
 SETTLE_S = 1.0  # after the tree ends, let the world settle before it is scored
 
 
-def _speech_config(scenario: Scenario) -> dict:
-    """The person's lines, in order: the scenario plays the person."""
+def scenario_profile(profile: Profile, scenario: Scenario) -> Profile:
+    """The profile with the scenario playing the person: its lines are what the robot hears,
+    and the robot's sentences take sim time instead of sound."""
     entries = []
     for entry in scenario.dialogue:
         if "audio" in entry:
             entries.append({"audio": str(scenario.audio_path(entry))})
         else:
             entries.append(dict(entry))
-    return {"backend": "text", "entries": entries}
+    devices = dict(profile.devices)
+    devices["speech_in"] = {"backend": "text", "entries": entries}
+    devices["speech_out"] = {**devices.get("speech_out", {"backend": "console"}),
+                             "sim_clock": True, "stream": "none"}
+    return dataclasses.replace(profile, devices=devices)
 
 
 def run_scenario(scenario: Scenario, profile: Profile, seed: int | None = None,
@@ -40,11 +45,7 @@ def run_scenario(scenario: Scenario, profile: Profile, seed: int | None = None,
                  ) -> dict:
     seed = scenario.seed if seed is None else seed
     reset_blackboard()
-    devices = dict(profile.devices)
-    devices["speech_in"] = _speech_config(scenario)
-    devices["speech_out"] = {**devices.get("speech_out", {"backend": "console"}),
-                             "sim_clock": True, "stream": "none"}
-    profile = dataclasses.replace(profile, devices=devices)
+    profile = scenario_profile(profile, scenario)
     stamp = time.strftime("%Y%m%d-%H%M%S")
     record_path = record_dir / f"{stamp}-{scenario.path.stem}-seed{seed}.jsonl"
     record = RunRecord(record_path, {"scenario": str(scenario.path), "name": scenario.name,
@@ -62,7 +63,7 @@ def run_scenario(scenario: Scenario, profile: Profile, seed: int | None = None,
         hal.connect()
         runner = TreeRunner(create_pick_and_handover_tree(), hal, record)
         events = list(scenario.events)
-        last_feedback: dict[str, str] = {}
+        last_status: dict[str, str] = {}
         max_force, min_dist = 0.0, None
         while not runner.done and hal.now() < MAX_SIM_S:
             while events and events[0]["at"] <= hal.now():
@@ -74,12 +75,13 @@ def run_scenario(scenario: Scenario, profile: Profile, seed: int | None = None,
                 if status.separation and status.separation.distance_m is not None:
                     d = status.separation.distance_m
                     min_dist = d if min_dist is None else min(min_dist, d)
-            if progress:
+            if progress:  # each leaf once it finishes, with its last word
                 for b in snap.behaviours:
-                    if b.kind == "behaviour" and b.status == "RUNNING" and \
-                            last_feedback.get(b.id) != b.feedback and b.feedback:
-                        progress(f"{snap.sim_time:7.2f} s  {b.name}: {b.feedback}")
-                        last_feedback[b.id] = b.feedback
+                    if b.kind == "behaviour" and last_status.get(b.id) != b.status and \
+                            b.status in ("SUCCESS", "FAILURE") and b.depth > 1:
+                        mark = "ok  " if b.status == "SUCCESS" else "FAIL"
+                        progress(f"{snap.sim_time:7.2f} s  {mark} {b.name}: {b.feedback}")
+                    last_status[b.id] = b.status
         if not runner.done:
             reason = f"no outcome within {MAX_SIM_S:.0f} s of sim time"
             runner.shutdown()

@@ -22,10 +22,10 @@ from behaviors.dialogue.behaviours import (
     Target,
     Turn,
     Understand,
-    create_dialogue_subtree,
 )
 from hardware.audio.inputs import TextSpeechInput
 from hardware.audio.outputs import ConsoleSpeechOutput
+from trees.dialogue import create_dialogue_subtree
 
 
 @dataclass(frozen=True)

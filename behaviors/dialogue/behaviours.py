@@ -569,16 +569,3 @@ class Say(_DialogueBehaviour):
             self._saying = False
             self.feedback_message = "interrupted"
 
-
-def create_dialogue_subtree(name: str = "Dialogue", timeout_s: float = DEFAULT_TIMEOUT_S,
-                            objects_key: str = OBJECTS_KEY) -> py_trees.composites.Sequence:
-    """Listen → Understand → Clarify → Confirm: SUCCESS means a confirmed ``/dialogue/target``."""
-    seq = py_trees.composites.Sequence(name=name, memory=True)
-    seq.add_children([
-        Listen(prompt="What would you like me to bring you?", timeout_s=timeout_s,
-               objects_key=objects_key),
-        Understand(timeout_s=timeout_s, objects_key=objects_key),
-        Clarify(timeout_s=timeout_s, objects_key=objects_key),
-        Confirm(timeout_s=timeout_s, objects_key=objects_key),
-    ])
-    return seq

@@ -1,0 +1,113 @@
+"""Inverse kinematics of the FR3 for reachability checks: damped least squares on the
+Pinocchio model the simulation's controller also uses, with the joint limits enforced.
+
+A pose counts as reachable when the solver converges (1 mm, about 0.6 degrees) with every arm
+joint inside its limits less a small margin, so the arm's own controller never has to
+drive a joint into its stop to get there.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pinocchio as pin
+
+from hardware.fr3_model import ARM_DOF, HOME_Q, TCP_FRAME, fr3_model
+
+SHOULDER = np.array([0.0, 0.0, 0.333])  # joint 2 of the FR3 in the base frame (m)
+FLANGE_TO_TCP_M = 0.1034
+MAX_SHOULDER_TO_FLANGE_M = 0.90  # the FR3 reaches 0.855 m: beyond this, no iteration is needed
+
+
+@dataclass(frozen=True)
+class IKResult:
+    """``q`` (7 arm joints, rad) when ``success``; else the last iterate and ``reason``."""
+
+    success: bool
+    q: np.ndarray
+    position_error_m: float
+    rotation_error_rad: float
+    iterations: int
+    reason: str = ""
+
+
+class IKSolver:
+    """Damped-least-squares IK of the TCP frame. Not thread-safe (one Pinocchio data)."""
+
+    def __init__(self, limit_margin_rad: float = 0.05, damping: float = 1e-3,
+                 max_iterations: int = 80, tol_pos_m: float = 1e-3,
+                 tol_rot_rad: float = 1e-2, seed: np.ndarray | None = None,
+                 min_link_height_m: float = 0.06) -> None:
+        self.model = fr3_model()
+        self.data = self.model.createData()
+        self.frame = self.model.getFrameId(TCP_FRAME)
+        lo = np.asarray(self.model.lowerPositionLimit[:ARM_DOF], dtype=float)
+        hi = np.asarray(self.model.upperPositionLimit[:ARM_DOF], dtype=float)
+        self.lower, self.upper = lo + limit_margin_rad, hi - limit_margin_rad
+        self.damping = damping
+        self.max_iterations = max_iterations
+        self.tol_pos, self.tol_rot = tol_pos_m, tol_rot_rad
+        self.seed = np.array(HOME_Q if seed is None else seed, dtype=float)
+        self.min_link_height_m = min_link_height_m
+        self.eye7 = np.eye(ARM_DOF)
+        self.posture_gain = 0.2
+        self._q = np.zeros(self.model.nq)
+        self._q[ARM_DOF:] = 0.04  # fingers open: they do not move the TCP frame
+
+    def forward(self, q: np.ndarray) -> np.ndarray:
+        """TCP pose (4x4) at arm joints ``q``."""
+        self._q[:ARM_DOF] = q
+        pin.framesForwardKinematics(self.model, self.data, self._q)
+        return self.data.oMf[self.frame].homogeneous.copy()
+
+    def solve(self, pose: np.ndarray, q0: np.ndarray | None = None,
+              table_z: float | None = 0.0) -> IKResult:
+        """Joint angles that put the TCP at ``pose`` (4x4, base frame), starting from ``q0``
+        (the home posture by default). With ``table_z``, the wrist joints (4 to 7) must also
+        stay ``min_link_height_m`` above the table, which their links' radius needs."""
+        pose = np.asarray(pose, dtype=float)
+        flange = pose[:3, 3] - FLANGE_TO_TCP_M * pose[:3, 2]
+        if np.linalg.norm(flange - SHOULDER) > MAX_SHOULDER_TO_FLANGE_M:
+            q = self.seed.copy() if q0 is None else np.asarray(q0, float).copy()
+            return IKResult(False, q, float("inf"), float("inf"), 0, "beyond the arm's reach")
+        target = pin.SE3(pose[:3, :3], pose[:3, 3])
+        q = np.clip(self.seed if q0 is None else np.asarray(q0, dtype=float), self.lower,
+                    self.upper).copy()
+        model, data, frame, qf = self.model, self.data, self.frame, self._q
+        eye6 = np.eye(6)
+        pos_err = rot_err = float("inf")
+        for it in range(1, self.max_iterations + 1):
+            qf[:ARM_DOF] = q
+            pin.framesForwardKinematics(model, data, qf)
+            current_to_target = data.oMf[frame].actInv(target)
+            err = pin.log6(current_to_target).vector  # in the TCP frame
+            pos_err, rot_err = float(np.linalg.norm(err[:3])), float(np.linalg.norm(err[3:]))
+            if pos_err < self.tol_pos and rot_err < self.tol_rot:
+                if table_z is not None:
+                    low = min(data.oMi[j].translation[2] for j in range(4, ARM_DOF + 1))
+                    if low < table_z + self.min_link_height_m:
+                        return IKResult(False, q, pos_err, rot_err, it,
+                                        "the arm would touch the table")
+                return IKResult(True, q, pos_err, rot_err, it)
+            jac = pin.computeFrameJacobian(model, data, qf, frame, pin.LOCAL)[:, :ARM_DOF]
+            jac = pin.Jlog6(current_to_target.inverse()) @ jac
+            # damping grows with the error so far targets do not make the step explode
+            lam = self.damping + 0.05 * min(pos_err + 0.2 * rot_err, 1.0)
+            jpinv = jac.T @ np.linalg.inv(jac @ jac.T + lam * eye6)
+            dq = jpinv @ err
+            if pos_err > 0.005 or rot_err > 0.05:
+                # on the way, a pull towards the home posture in the null space (as the arm's
+                # controller has), so the solution is the posture the arm will really take;
+                # the last steps converge without it
+                dq += (self.eye7 - jpinv @ jac) @ (self.posture_gain * (self.seed - q))
+            step = np.max(np.abs(dq))
+            if step > 0.5:
+                dq *= 0.5 / step
+            q = np.clip(q + dq, self.lower, self.upper)
+        at_limit = np.any((q <= self.lower + 1e-6) | (q >= self.upper - 1e-6))
+        reason = "a joint limit" if at_limit else "no convergence"
+        return IKResult(False, q, pos_err, rot_err, self.max_iterations, reason)
+
+    def reachable(self, pose: np.ndarray, q0: np.ndarray | None = None) -> bool:
+        return self.solve(pose, q0).success
