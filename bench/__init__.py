@@ -10,6 +10,9 @@ from dataclasses import dataclass, field
 BENCHES = {
     "sim": "bench.sim",
     "dialogue": "bench.dialogue",
+    "perception": "bench.perception",
+    "drivers": "bench.drivers",
+    "grasp": "bench.grasp",
 }
 
 

@@ -118,6 +118,12 @@ def build_hal(profile: Profile, scene=None, human=None, seed: int = 0) -> HAL:
         for name, maker in makers.items():
             if name in cfg and cfg[name]["backend"] == "mujoco":
                 devices[name] = maker(cfg[name])
+    if cfg["ft_sensor"]["backend"] == "netft":
+        devices["ft_sensor"] = _netft_sensor(cfg["ft_sensor"])
+    if cfg["arm"]["backend"] == "franka":
+        from hardware.franka.factory import franka_devices
+
+        devices.update(franka_devices(cfg, profile.safety, scene, devices.get("ft_sensor")))
     if "speech_in" in cfg or "speech_out" in cfg:
         from hardware.audio import make_speech_input, make_speech_output
 
@@ -127,3 +133,15 @@ def build_hal(profile: Profile, scene=None, human=None, seed: int = 0) -> HAL:
         if "speech_out" in cfg:
             devices["speech_out"] = make_speech_output(cfg["speech_out"], clock=clock)
     return HAL(profile=profile, world=world, **devices)
+
+
+def _netft_sensor(c: dict) -> ForceTorqueSensor:
+    """An ATI Net F/T from its profile fields (``calibration_url: auto``: the sensor's own)."""
+    from hardware.netft import NetFTSensor
+
+    url = c["calibration_url"]
+    if url == "auto":
+        url = f"http://{c['address']}/netftapi2.xml"
+    return NetFTSensor(c["address"], c["port"], counts_per_force=c["counts_per_force"],
+                       counts_per_torque=c["counts_per_torque"], calibration_url=url,
+                       rate_hz=c["rate_hz"], timeout_s=c["timeout_s"], frame=c["frame"])

@@ -23,18 +23,95 @@ def _mujoco_camera(default_name: str, w: int, h: int) -> dict:
     }
 
 
+# ---- ATI Net F/T over RDT (hardware/netft/) --------------------------------------------
+
+
+def _host(value: Any) -> str:
+    if not isinstance(value, str) or not value.strip() or any(c.isspace() for c in value):
+        raise ValueError(f"expected an IP address or host name, got {value!r}")
+    return value
+
+
+def _calibration_url(value: Any) -> str:
+    from urllib.parse import urlsplit
+
+    if value == "auto" or (isinstance(value, str) and urlsplit(value).scheme in ("http", "https")
+                           and urlsplit(value).netloc):
+        return value
+    raise ValueError(f"expected an http:// URL of netftapi2.xml or 'auto', got {value!r}")
+
+
+NETFT_FT_SENSOR = {
+    "backend": Choice(("netft",)),
+    "address": _host,
+    "port": Opt(Num(1, 65535, integer=True), 49152),
+    "counts_per_force": Opt(Num(1, 1e9, why="counts per newton, cfgcpf"), None),
+    "counts_per_torque": Opt(Num(1, 1e9, why="counts per newton-metre, cfgcpt"), None),
+    "calibration_url": Opt(_calibration_url, None),  # 'auto': http://<address>/netftapi2.xml
+    "rate_hz": Opt(Num(1, 7000, why="the Net F/T's RDT output rate is at most 7000 Hz"), None),
+    "timeout_s": Opt(Num(0.01, 5.0), 0.5),
+    "frame": Opt(str, "ft_sensor"),
+}
+
+
+def _check_netft(value: dict) -> str | None:
+    """The fields one at a time are fine; this checks them together."""
+    if value["calibration_url"] is None and (value["counts_per_force"] is None
+                                             or value["counts_per_torque"] is None):
+        return ("give counts_per_force and counts_per_torque, or calibration_url "
+                "(the sensor's netftapi2.xml, or 'auto')")
+    return None
+
+
+# (device, backend) -> a check across the fields; returns the problem or None
+BACKEND_CHECKS = {("ft_sensor", "netft"): _check_netft}
+# ---- end Net F/T ---------------------------------------------------------------------------
+
+
+# ---- Franka FR3 and hand on franky (hardware/franka/) --------------------------------------
+
+FRANKA_ARM = {
+    "backend": Choice(("franka",)),
+    "host": _host,  # the FCI address of the robot (franky-sim: a 127.x.y.z of its own)
+    "simulator": Opt(Choice(("none", "franky_sim")), "none"),
+    "controller": Opt(Choice(("cartesian_impedance", "joint_impedance")), "cartesian_impedance"),
+    "stiffness_n_per_m": Opt(Num(10, 3000, why="the FR3's Cartesian impedance range"), 2000.0),
+    "rotational_stiffness_nm_per_rad": Opt(Num(1, 300, why="the FR3's Cartesian impedance "
+                                                           "range"), 120.0),
+    "max_joint_torque_nm": Opt(Num(1, 87, why="the FR3's joint torque limit"), 40.0),
+    "dynamics_factor": Opt(Num(0.01, 1.0), 1.0),
+    "realtime": Opt(bool, False),  # true: refuse to run without a realtime kernel
+    "timeout_s": Opt(Num(0.05, 5.0), 0.5),
+}
+FRANKA_GRIPPER = {
+    "backend": Choice(("franka",)),
+    "host": Opt(_host, None),  # default: the arm's
+    "timeout_s": Opt(Num(0.05, 5.0), 0.5),
+}
+
+
+def _check_franka_arm(value: dict) -> str | None:
+    if value["simulator"] == "franky_sim" and not value["host"].startswith("127."):
+        return "with simulator: franky_sim the host must be a loopback address 127.x.y.z"
+    return None
+
+
+BACKEND_CHECKS[("arm", "franka")] = _check_franka_arm
+# ---- end Franka ----------------------------------------------------------------------------
+
+
 # device -> backend -> schema of that backend's fields
 DEVICE_BACKENDS: dict[str, dict[str, dict]] = {
     "arm": {"mujoco": {
         "backend": Choice(("mujoco",)),
         "stiffness_n_per_m": Opt(Num(100, 5000), 2000.0),
         "rotational_stiffness_nm_per_rad": Opt(Num(10, 300), 120.0),
-    }},
-    "gripper": {"mujoco": {"backend": Choice(("mujoco",))}},
+    }, "franka": FRANKA_ARM},
+    "gripper": {"mujoco": {"backend": Choice(("mujoco",))}, "franka": FRANKA_GRIPPER},
     "ft_sensor": {"mujoco": {
         "backend": Choice(("mujoco",)),
         "noise_n": Opt(Num(0, 5), 0.05),
-    }},
+    }, "netft": NETFT_FT_SENSOR},
     "camera": {"mujoco": _mujoco_camera("table_cam", 640, 480)},
     "wrist_camera": {"mujoco": _mujoco_camera("wrist_cam", 320, 240)},
     "human": {"mujoco": {"backend": Choice(("mujoco",))}},
@@ -143,6 +220,9 @@ def load_profile(name_or_path: str) -> Profile:
             continue
         if name in DEVICE_BACKENDS:
             value = check(value, DEVICE_BACKENDS[name][value["backend"]], f"devices.{name}", origin)
+            problem = BACKEND_CHECKS.get((name, value["backend"]), lambda v: None)(value)
+            if problem:
+                raise ConfigError(f"{origin}: devices.{name}: {problem}")
         devices[name] = value
     uses_mujoco = any(d.get("backend") == "mujoco" for d in devices.values())
     if top["world"] is not None and not uses_mujoco:

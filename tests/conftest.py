@@ -23,8 +23,31 @@ def wait_until(hal, predicate, timeout_s: float, step_s: float = 0.01) -> bool:
     return predicate()
 
 
+def franka_sim_profile(directory: Path) -> str:
+    """profiles/franka_sim.yaml moved to a free loopback address of its own, so that runs in
+    parallel (or a console on the real profile) never meet on ports 1337/1338/49152."""
+    import yaml
+
+    from hardware.franka.sim import free_loopback_host
+    from hardware.profile import PROFILES_DIR
+
+    text = (PROFILES_DIR / "franka_sim.yaml").read_text()
+    data = yaml.safe_load(text.replace("127.42.0.1", free_loopback_host()))
+    path = directory / "franka_sim_test.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return str(path)
+
+
+def realtime(hal) -> None:
+    """franky-sim paces itself: the HAL's time is the robot's own clock (simulated time, which
+    falls behind wall time on a loaded machine) and advancing it waits for that clock; the
+    MuJoCo world of the profile's camera and person is not the arm's world."""
+    hal.now = hal.arm.robot_time
+    hal.advance = hal.arm.wait_robot_time
+
+
 @pytest.fixture
-def make_hal():
+def make_hal(tmp_path):
     """Build and connect a HAL for a backend; everything is disconnected afterwards."""
     from hardware.hal import build_hal
     from hardware.profile import load_profile
@@ -35,11 +58,13 @@ def make_hal():
         from hardware.mujoco.human import HumanConfig
         from hardware.mujoco.scene import SceneSpec
 
-        profile = {"mujoco": "sim"}[backend]
+        profile = {"mujoco": "sim"}.get(backend) or franka_sim_profile(tmp_path)
         hal = build_hal(load_profile(profile), scene=SceneSpec(objects=tuple(objects)),
                         human=human or HumanConfig(), seed=seed)
-        hal.connect()
         made.append(hal)
+        hal.connect()
+        if backend == "franka":
+            realtime(hal)
         return hal
 
     yield make

@@ -1,4 +1,6 @@
-"""The HAL contract, checked on every backend that implements it (only MuJoCo so far)."""
+"""The HAL contract, checked on every backend that implements it: MuJoCo, and franky against
+franky-sim (the libfranka-protocol simulator, started by the fixture on a loopback address of
+its own, with the wrist F/T read through the Net F/T driver)."""
 
 from __future__ import annotations
 
@@ -17,7 +19,22 @@ from hardware.interfaces import (
 )
 from hardware.mujoco.scene import ObjectPlacement
 
-BACKENDS = ["mujoco"]
+BACKENDS = ["mujoco", "franka"]
+# what franky-sim does not simulate, so the franka backend cannot be held to it here
+FRANKA_SIM_LACKS = {
+    "camera": "the camera images come from the profile's own MuJoCo world, not franky-sim's "
+              "scene",
+    "person": "franky-sim's scene has no person",
+    "contact": "franky-sim simulates neither libfranka's collision reflex nor the external "
+               "wrench estimate (O_F_ext_hat_K is always zero)",
+    "lockstep": "franky-sim runs on the wall clock, so runs are not repeatable step for step",
+    "world": "the test reads the MuJoCo world's internals",
+}
+
+
+def lacks(backend: str, what: str) -> None:
+    if backend == "franka":
+        pytest.skip(f"franky-sim: {FRANKA_SIM_LACKS[what]}")
 BOX = ObjectPlacement("box", "green", 0.55, -0.05, 0.6)
 BOX_MASS_KG = 0.20
 BOX_WIDTH_M = 0.05  # across its narrow faces
@@ -69,9 +86,12 @@ def test_cartesian_motion_reaches_target_within_tolerance(make_hal, backend):
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_motion_starts_and_returns_at_once(make_hal, backend):
     hal = make_hal(backend)
-    t0 = hal.now()
+    t0, wall = hal.now(), time.monotonic()
     hal.arm.move_to_pose(top_down(0.5, 0.0, 0.3), 0.3)
-    assert hal.now() == t0  # no sim time passed inside the call
+    if backend == "mujoco":
+        assert hal.now() == t0  # no sim time passed inside the call
+    else:
+        assert time.monotonic() - wall < 0.1  # real time: the call only sends the goal
     assert hal.arm.motion_progress().status == MotionStatus.RUNNING
 
 
@@ -95,11 +115,19 @@ def test_stop_halts_within_one_control_period(make_hal, backend):
     hal.arm.stop()
     assert hal.arm.motion_progress().status == MotionStatus.STOPPED
     stopped_at = hal.arm.ee_pose()[:3, 3]
-    hal.advance(0.001)  # one control period: the controller now brakes to the stop pose
-    target = hal.world.hold_pose[:3, 3]
-    assert np.allclose(target, stopped_at)
-    assert wait_until(hal, lambda: hal.arm.ee_speed() < 0.005, 0.5)
-    assert np.linalg.norm(hal.arm.ee_pose()[:3, 3] - stopped_at) < 0.02
+    if backend == "mujoco":
+        hal.advance(0.001)  # one control period: the controller now brakes to the stop pose
+        target = hal.world.hold_pose[:3, 3]
+        assert np.allclose(target, stopped_at)
+        assert wait_until(hal, lambda: hal.arm.ee_speed() < 0.005, 0.5)
+        assert np.linalg.norm(hal.arm.ee_pose()[:3, 3] - stopped_at) < 0.02
+    else:
+        # libfranka holds the commanded position at once; franky-sim's arm follows its command
+        # with a lag (joint PD, kv/kp = 0.1 s), so it comes to rest a little later and further
+        # on, and its 1 kHz Python loop runs slower than wall time on a loaded machine
+        assert wait_until(hal, lambda: hal.arm.commanded_tcp_speed() < 0.005, 0.5)
+        assert wait_until(hal, lambda: hal.arm.ee_speed() < 0.005, 3.0)
+        assert np.linalg.norm(hal.arm.ee_pose()[:3, 3] - stopped_at) < 0.05
     hal.advance(0.5)
     assert hal.arm.motion_progress().status == MotionStatus.STOPPED
 
@@ -111,11 +139,21 @@ def test_speed_limit_caps_a_running_motion(make_hal, backend):
     hal.advance(0.2)
     hal.arm.set_speed_limit(0.1)
     hal.advance(0.3)  # braking to the new limit
+    if backend == "franka":
+        # the command brakes as fast as MuJoCo's controller does; franky-sim's arm follows its
+        # command with a tracking lag (joint PD behind an IK), so the measured speed needs ~1 s
+        assert hal.arm.commanded_tcp_speed() < 0.11
+        hal.advance(0.9)
     speeds = []
     while hal.arm.motion_progress().status == MotionStatus.RUNNING and len(speeds) < 300:
         hal.advance(0.01)
         speeds.append(hal.arm.ee_speed())
-    assert max(speeds) < 0.11
+    if backend == "mujoco":
+        assert max(speeds) < 0.11
+    else:
+        # without a realtime kernel, franky's 1 kHz loop misses a cycle now and then on a
+        # loaded machine; franky-sim then jumps to the late command: brief spikes of ~30 %
+        assert np.percentile(speeds, 95) < 0.11 and max(speeds) < 0.15
     hal.arm.set_speed_limit(0.0)  # a protective pause: the motion waits, it does not fail
     hal.advance(1.0)
     assert hal.arm.ee_speed() < 0.01
@@ -153,11 +191,16 @@ def test_ft_sensor_reads_the_held_objects_weight(make_hal, backend):
     weight = np.linalg.norm(np.mean(samples, axis=0))
     assert weight == pytest.approx(BOX_MASS_KG * 9.81, rel=0.05)
     wrench = hal.ft_sensor.wrench()
-    assert wrench.frame == hal.ft_sensor.frame and wrench.stamp_s == pytest.approx(hal.now())
+    assert wrench.frame == hal.ft_sensor.frame
+    if backend == "mujoco":
+        assert wrench.stamp_s == pytest.approx(hal.now())
+    else:  # a streamed sensor stamps on arrival: its newest sample is a few periods old
+        assert 0 <= time.monotonic() - wrench.stamp_s < 0.1
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_camera_depth_matches_the_table_within_5_mm(make_hal, backend):
+    lacks(backend, "camera")
     hal = make_hal(backend, objects=[BOX])
     frame = hal.camera.capture()
     k = frame.intrinsics
@@ -179,6 +222,7 @@ def test_camera_depth_matches_the_table_within_5_mm(make_hal, backend):
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_contact_force_limit_ends_a_motion_that_pushes_into_the_table(make_hal, backend):
+    lacks(backend, "contact")
     hal = make_hal(backend)
     progress = move(hal, top_down(0.5, 0.0, -0.10), 0.1, timeout_s=10.0)
     assert progress.status == MotionStatus.FAILED
@@ -211,14 +255,25 @@ def test_bad_commands_are_rejected(make_hal, backend):
 @pytest.mark.parametrize("device", ["arm", "gripper", "ft_sensor", "camera", "human"])
 def test_a_device_that_stops_answering_raises_device_fault_in_bounded_time(make_hal, backend,
                                                                             device):
+    if device in ("camera", "human"):
+        lacks(backend, "camera" if device == "camera" else "person")
     hal = make_hal(backend)
     dev = hal.devices()[device]
     reads = {"arm": lambda: dev.joint_state(), "gripper": lambda: dev.width(),
              "ft_sensor": lambda: dev.wrench(), "camera": lambda: dev.capture(),
              "human": lambda: dev.human_state()}
     reads[device]()  # answers while healthy
-    hal.world.inject_fault(device, "silent")
     t0 = time.monotonic()
+    if backend == "franka":  # the simulator process freezes: nothing answers any more
+        hal.arm.simulator.pause()
+        with pytest.raises(DeviceFault, match="no answer"):
+            while time.monotonic() - t0 < dev.timeout_s + 0.5:
+                reads[device]()
+                time.sleep(0.005)
+        assert time.monotonic() - t0 < dev.timeout_s + 0.5
+        hal.arm.simulator.resume()
+        return
+    hal.world.inject_fault(device, "silent")
     with pytest.raises(DeviceFault, match="no answer"):
         reads[device]()
     assert time.monotonic() - t0 < dev.timeout_s + 0.5
@@ -240,6 +295,7 @@ def test_calls_on_a_disconnected_device_raise_device_not_connected(make_hal, bac
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_same_seed_same_run(make_hal, backend):
+    lacks(backend, "lockstep")
     def run(seed):
         hal = make_hal(backend, objects=[BOX], seed=seed)
         move(hal, top_down(0.5, 0.1, 0.2))
@@ -252,6 +308,7 @@ def test_same_seed_same_run(make_hal, backend):
 def test_person_takes_a_presented_object_and_pulls(make_hal, backend):
     from hardware.mujoco.human import HumanConfig
 
+    lacks(backend, "person")
     hal = make_hal(backend, objects=[BOX],
                    human=HumanConfig((0.35, 0.75), True, 12.0, 0.5))
     yaw = grasp_box(hal)
@@ -275,6 +332,7 @@ def test_person_takes_a_presented_object_and_pulls(make_hal, backend):
 def test_person_who_never_takes_it_never_closes_the_hand(make_hal, backend):
     from hardware.mujoco.human import HumanConfig
 
+    lacks(backend, "person")
     hal = make_hal(backend, objects=[BOX], human=HumanConfig((0.35, 0.75), False, 12.0, 0.3))
     yaw = grasp_box(hal)
     assert move(hal, top_down(0.45, 0.35, 0.25, yaw), 0.3).status == MotionStatus.REACHED
@@ -287,6 +345,7 @@ def test_person_who_never_takes_it_never_closes_the_hand(make_hal, backend):
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_person_walks_when_told(make_hal, backend):
+    lacks(backend, "person")
     hal = make_hal(backend)
     hal.world.walk_human_to((0.40, 0.45))
     hal.advance(1.0)

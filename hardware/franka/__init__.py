@@ -1,0 +1,3 @@
+"""Franka FR3 arm and hand on franky, and franky-sim (the libfranka-protocol simulator)."""
+
+from __future__ import annotations

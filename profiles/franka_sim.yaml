@@ -1,0 +1,39 @@
+# The FR3 and hand through franky against franky-sim (the libfranka-protocol simulator, MuJoCo
+# backend) with our table and objects in its scene; the wrist F/T is read through the Net F/T
+# driver from the RDT emulator that franky-sim's process feeds with its wrist force/torque
+# sensor. franky-sim answers on its own loopback address (libfranka always uses ports 1337/1338).
+#
+# Not yet in franky-sim's scene: the camera images and the person. They come from our own
+# MuJoCo world here (same table and objects, but it does not see the franky-sim arm move).
+name: franka_sim
+description: FR3 and hand via franky against franky-sim, wrist F/T via Net F/T (RDT emulator)
+world:
+  timestep_s: 0.001
+  depth_noise_m: 0.0005
+devices:
+  arm:
+    backend: franka
+    host: 127.42.0.1
+    simulator: franky_sim
+    controller: cartesian_impedance   # libfranka's internal Cartesian impedance controller
+    stiffness_n_per_m: 2000
+    rotational_stiffness_nm_per_rad: 120
+    max_joint_torque_nm: 40           # collision threshold; the force one is max_contact_force_n
+    timeout_s: 0.5
+  gripper: {backend: franka, timeout_s: 0.5}
+  ft_sensor:
+    backend: netft
+    address: 127.42.0.1
+    port: 49152
+    calibration_url: http://127.42.0.1:49080/netftapi2.xml
+    rate_hz: 500
+    timeout_s: 0.5
+    frame: ft_sensor
+  camera: {backend: mujoco, name: table_cam, width: 640, height: 480}
+  wrist_camera: {backend: mujoco, name: wrist_cam, width: 320, height: 240}
+  human: {backend: mujoco}
+safety:
+  max_tcp_speed_mps: 1.0
+  reduced_tcp_speed_mps: 0.25
+  max_contact_force_n: 60
+  zones_m: {intimate: 0.45, personal: 1.2, social: 3.6}

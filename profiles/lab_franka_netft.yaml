@@ -1,0 +1,47 @@
+# Lab template: a real FR3 with Franka Hand (FCI enabled in Desk) and an ATI Net F/T at the
+# wrist, by address. Copy it, set the addresses, then `handover hw check --profile <file>`.
+# With no devices on the network the check fails in a few seconds, naming each device and why.
+#
+# Before a run: the FR3's FCI address is the one set in Desk (Settings -> Network); the host
+# needs a realtime kernel for `realtime: true`. The Net F/T's RDT output rate is set on its web
+# page (Communications -> RDT Output Rate); with calibration_url the driver sets it to rate_hz
+# (comm.cgi?comrdtrate=...) and checks it took; the counts per force/torque come from the same
+# netftapi2.xml (cfgcpf/cfgcpt), so they need not be copied here.
+#
+# Not drivers yet (hardware/ has none for real ones): the RGB-D camera and the person tracker.
+# They are MuJoCo stand-ins below, so that the template validates; replace them when drivers
+# for the lab's camera exist.
+name: lab_franka_netft
+description: Lab template - real FR3 and Franka Hand, ATI Net F/T; camera and person simulated
+world:
+  timestep_s: 0.001
+  depth_noise_m: 0.0005
+devices:
+  arm:
+    backend: franka
+    host: 172.16.0.2                  # the FR3's FCI address
+    controller: cartesian_impedance
+    stiffness_n_per_m: 1500
+    rotational_stiffness_nm_per_rad: 100
+    max_joint_torque_nm: 40           # collision threshold; the force one is max_contact_force_n
+    dynamics_factor: 0.5
+    realtime: false                   # true on the lab PC (PREEMPT_RT kernel)
+    timeout_s: 0.5
+  gripper: {backend: franka, timeout_s: 0.5}
+  ft_sensor:
+    backend: netft
+    address: 192.168.1.1              # the Net F/T's factory address
+    port: 49152
+    calibration_url: auto             # http://<address>/netftapi2.xml
+    rate_hz: 500
+    timeout_s: 0.5
+    frame: ft_sensor
+  camera: {backend: mujoco, name: table_cam, width: 640, height: 480}
+  human: {backend: mujoco}
+  speech_in: {backend: microphone}
+  speech_out: {backend: pyttsx3}
+safety:
+  max_tcp_speed_mps: 0.5
+  reduced_tcp_speed_mps: 0.25
+  max_contact_force_n: 40
+  zones_m: {intimate: 0.45, personal: 1.2, social: 3.6}
