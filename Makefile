@@ -19,7 +19,7 @@ install: system-packages
 	$(PYTHON) -m pip install -q --disable-pip-version-check -e '.[test]'
 
 demo: install
-	handover hw check --profile sim
+	handover run --profile sim --scenario scenarios/delivered_red_cup.yaml
 
 test: install
 	$(PYTHON) -m pytest

@@ -13,6 +13,7 @@ BENCHES = {
     "perception": "bench.perception",
     "drivers": "bench.drivers",
     "grasp": "bench.grasp",
+    "tree": "bench.tree",
 }
 
 

@@ -1,0 +1,254 @@
+"""Tick tests of the whole task tree on the MuJoCo backend: statuses after each tick, the
+blackboard, and what really happened in the world."""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+
+import numpy as np
+import py_trees
+import pytest
+import yaml
+
+from app.runner import TreeRunner, reset_blackboard
+from app.scenario import parse_scenario
+from app.scripted import scenario_profile
+from behaviors.safety.behaviour import press_estop
+from conftest import SHARED
+from hardware.hal import build_hal
+from hardware.interfaces import MotionStatus
+from hardware.profile import load_profile
+from trees.handover import create_pick_and_handover_tree
+
+RED_CUP = yaml.safe_load((SHARED / "scenarios" / "delivered_red_cup.yaml").read_text())
+
+
+class Harness:
+    """A scenario's world and the real tree, ticked one tick at a time."""
+
+    def __init__(self, data: dict) -> None:
+        reset_blackboard()
+        self.scenario = parse_scenario(data, Path("test.yaml"))
+        profile = scenario_profile(load_profile("sim"), self.scenario)
+        self.hal = build_hal(profile, scene=self.scenario.scene(), human=self.scenario.human,
+                             seed=self.scenario.seed)
+        self.hal.connect()
+        self.runner = TreeRunner(create_pick_and_handover_tree(), self.hal)
+        self.snap = None
+        self.last: dict[str, tuple[str, str]] = {}  # name -> last (status, feedback) it had
+
+    def tick(self):
+        self.snap = self.runner.step()
+        for b in self.snap.behaviours:
+            if b.status != "INVALID":
+                self.last[b.name] = (b.status, b.feedback)
+        return self.snap
+
+    def ended(self, name: str) -> str:
+        """The status a behaviour last had (a finished task resets its children)."""
+        return self.last.get(name, ("INVALID", ""))[0]
+
+    def status(self, name: str) -> str:
+        matches = [b for b in self.snap.behaviours if b.name == name]
+        assert matches, f"no behaviour {name!r} in the tree"
+        return matches[0].status
+
+    def feedback(self, name: str) -> str:
+        return next(b.feedback for b in self.snap.behaviours if b.name == name)
+
+    def until(self, predicate, max_sim_s: float = 60.0):
+        t0 = self.hal.now()
+        while self.hal.now() - t0 < max_sim_s:
+            self.tick()
+            if predicate():
+                return self.snap
+            if self.runner.done:
+                break
+        raise AssertionError(f"not reached within {max_sim_s} s; root {self.snap.root_status}; "
+                             + "; ".join(f"{b.name}={b.status}:{b.feedback}"
+                                         for b in self.snap.behaviours if b.status != "INVALID"))
+
+    def board(self, key: str, default=None):
+        return py_trees.blackboard.Blackboard.storage.get(key, default)
+
+    def truth(self):
+        return self.hal.world.object_truth()
+
+    def close(self):
+        self.hal.disconnect()
+
+
+@pytest.fixture
+def harness():
+    made = []
+
+    def make(changes=None, **top):
+        data = copy.deepcopy(RED_CUP)
+        data.update(top)
+        if changes:
+            changes(data)
+        h = Harness(data)
+        made.append(h)
+        return h
+
+    yield make
+    for h in made:
+        h.close()
+
+
+def robot_said(h: Harness) -> list[str]:
+    return [t.reply for t in h.board("/dialogue/turns", []) if t.speaker == "robot"]
+
+
+def test_happy_path_statuses_tick_by_tick(harness):
+    h = harness()
+    h.tick()
+    assert h.snap.root_status == "RUNNING"
+    assert h.status("Safety") == "SUCCESS"
+    assert h.status("Perceive the table") == "RUNNING"
+    assert h.status("Listen") == "INVALID"  # not started before the table is seen
+    h.until(lambda: h.status("Perceive the table") == "SUCCESS")
+    assert "red cup" in h.feedback("Perceive the table")
+    assert h.status("Listen") == "RUNNING"
+    h.until(lambda: h.status("Confirm") == "RUNNING")
+    assert "Shall I bring you the red cup?" in robot_said(h)
+    h.until(lambda: h.status("Execute grasp") == "RUNNING")
+    assert h.board("/task/target").label == "red cup"
+    h.until(lambda: h.status("Hand over") == "RUNNING", 30)
+    assert h.board("/safety/presenting") is True
+    assert h.hal.gripper.is_grasped()
+    h.until(lambda: h.runner.done, 40)
+    assert h.snap.root_status == "SUCCESS"
+    assert h.ended("Hand over") == "SUCCESS" and "released" in h.last["Hand over"][1]
+    assert h.board("/handover/result").release_latency_ms < 100
+    cup = h.truth()[0]
+    assert cup["held_by_human"] and cup["position"][2] > 0.1
+    assert h.hal.gripper.width() > 0.07
+
+
+def test_clarification_asks_which_and_the_answer_resolves_it(harness):
+    def two_cups(d):
+        d["scene"]["objects"] = [{"kind": "cup", "color": "red", "at": [0.50, 0.15]},
+                                 {"kind": "cup", "color": "blue", "at": [0.58, -0.10]}]
+        d["dialogue"] = [{"say": "bring me the cup"}, {"say": "the blue one"}, {"say": "yes"}]
+        d["expect"] = {"outcome": "delivered", "object": {"kind": "cup", "color": "blue"}}
+    h = harness(two_cups)
+    h.until(lambda: h.status("Clarify") == "RUNNING")
+    question = robot_said(h)[-1]
+    assert "which" in question.lower() and "red" in question and "blue" in question
+    h.until(lambda: h.status("Confirm") == "RUNNING")
+    assert "Shall I bring you the blue cup?" in robot_said(h)
+    h.until(lambda: h.status("Execute grasp") == "RUNNING")
+    assert h.board("/task/target").color == "blue"
+
+
+def test_declined_ends_without_touching_anything(harness):
+    h = harness(dialogue=[{"say": "bring me the red cup"}, {"say": "no"}])
+    start = h.hal.arm.ee_pose()[:3, 3]
+    h.until(lambda: h.runner.done)
+    assert h.ended("Confirm") == "FAILURE"
+    assert h.snap.root_status == "FAILURE"
+    assert h.board("/task/outcome") == "declined"
+    assert h.board("/grasp/attempts") in (None, [])
+    assert np.linalg.norm(h.hal.arm.ee_pose()[:3, 3] - start) < 0.01
+    assert not h.hal.gripper.is_grasped()
+
+
+def test_silence_at_confirmation_is_not_consent(harness):
+    h = harness(dialogue=[{"say": "bring me the red cup"}])  # then nothing more is said
+    h.until(lambda: h.runner.done)
+    assert h.ended("Confirm") == "FAILURE"
+    assert h.board("/task/outcome") == "declined"
+    asked = [r for r in robot_said(h) if r and "Shall I bring you the red cup?" in r]
+    assert len(asked) >= 2  # asked, then re-asked once before giving up
+    assert h.board("/grasp/attempts") in (None, [])
+
+
+def test_not_found_says_what_is_on_the_table(harness):
+    h = harness(dialogue=[{"say": "please give me the orange can"}])
+    h.until(lambda: h.runner.done)
+    assert h.ended("Understand") == "FAILURE"
+    assert h.board("/task/outcome") == "not_found"
+    reply = " ".join(r for r in robot_said(h) if r)
+    assert "red cup" in reply and "blue ball" in reply and "green box" in reply
+
+
+def test_not_taken_puts_the_object_back(harness):
+    h = harness(changes=lambda d: d["human"].update(takes_object=False))
+    h.until(lambda: h.status("Hand over") == "FAILURE", 60)
+    assert h.board("/task/outcome") == "not_taken"
+    assert h.hal.gripper.is_grasped()  # never released on a timeout
+    assert h.status("Put back") == "RUNNING"
+    h.until(lambda: h.runner.done, 40)
+    assert h.ended("Put back") == "SUCCESS" and h.snap.root_status == "SUCCESS"
+    cup = h.truth()[0]
+    assert not cup["held_by_human"] and abs(cup["com"][2]) < 0.06  # standing on the table
+    assert np.linalg.norm(cup["position"][:2] - [0.55, 0.12]) < 0.03
+
+
+def test_estop_mid_motion_halts_the_arm_and_ends_aborted(harness):
+    h = harness()
+    h.until(lambda: h.status("Execute grasp") == "RUNNING" and h.hal.arm.ee_speed() > 0.05)
+    press_estop(h.hal, "operator (test)")
+    assert h.hal.arm.motion_progress().status == MotionStatus.STOPPED
+    h.tick()
+    assert h.status("Emergency stop clear") == "FAILURE"
+    assert "EMERGENCY STOP" in h.feedback("Emergency stop clear")
+    assert h.snap.root_status == "FAILURE" and h.runner.done
+    assert h.status("Execute grasp") == "INVALID"  # the task was cancelled from above
+    h.hal.advance(0.5)
+    assert h.hal.arm.ee_speed() < 0.005
+    assert h.board("/safety/status").stopped
+
+
+def test_contact_force_above_the_limit_stops_the_task(harness):
+    h = harness()
+    h.until(lambda: h.status("Execute grasp") == "RUNNING")
+    world = h.hal.world
+    hand = world.model.body("hand").id
+    world.data.xfrc_applied[hand, :3] = (0.0, 0.0, -90.0)  # something presses on the hand
+    h.until(lambda: h.runner.done, 2.0)
+    world.data.xfrc_applied[hand, :3] = 0.0
+    assert h.ended("Contact force within limit") == "FAILURE"
+    assert "above the 60 N limit" in h.last["Contact force within limit"][1]
+    assert h.snap.root_status == "FAILURE"
+    assert h.hal.arm.motion_progress().status in (MotionStatus.STOPPED, MotionStatus.REACHED,
+                                                  MotionStatus.FAILED)
+    h.hal.advance(0.5)
+    assert h.hal.arm.ee_speed() < 0.01
+
+
+def test_person_in_the_intimate_zone_pauses_then_resumes(harness):
+    h = harness()
+    h.until(lambda: h.status("Carry to the person") == "RUNNING", 60)
+    tcp = h.hal.arm.ee_pose()[:3, 3]
+    h.hal.world.walk_human_to((tcp[0] - 0.05, tcp[1] + 0.25))  # steps right up to the arm
+    h.until(lambda: "protective stop" in h.feedback("Speed and separation"), 3)
+    h.hal.advance(0.5)
+    h.tick()
+    assert h.hal.arm.ee_speed() < 0.01
+    assert h.status("Carry to the person") == "RUNNING"  # paused, not failed
+    h.hal.world.walk_human_to((0.35, 0.75))  # steps back
+    h.until(lambda: h.status("Carry to the person") == "SUCCESS", 20)
+    h.until(lambda: h.runner.done, 40)
+    assert h.snap.root_status == "SUCCESS"
+
+
+def test_a_grasp_that_slips_is_followed_by_another(harness):
+    h = harness()
+    world = h.hal.world
+    geoms = [g for g in range(world.model.ngeom)
+             if world.object_of_geom[g] == 0 or world.finger_geom[g]]
+    saved = world.model.geom_friction[geoms].copy()
+    world.model.geom_friction[geoms, 0] = 0.02  # oily fingers and cup: grasps will slip
+    h.until(lambda: h.status("Re-perceive and grasp") == "RUNNING", 90)
+    attempts = h.board("/grasp/attempts")
+    assert attempts and all(a.outcome == "failed" for a in attempts)
+    assert all(a.reason for a in attempts)
+    assert h.status("Plan and grasp") == "FAILURE"
+    world.model.geom_friction[geoms] = saved  # dry again
+    h.until(lambda: h.status("Re-perceive and grasp") == "SUCCESS", 60)
+    assert h.board("/grasp/attempts")[-1].outcome == "held"
+    h.until(lambda: h.runner.done, 40)
+    assert h.snap.root_status == "SUCCESS"
