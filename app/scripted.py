@@ -52,6 +52,7 @@ def run_scenario(scenario: Scenario, profile: Profile, seed: int | None = None,
                                      "seed": seed, "profile": profile.name})
     wall0 = time.monotonic()
     hal = build_hal(profile, scene=scenario.scene(seed), human=scenario.human, seed=seed)
+    hal.lockstep = True
     summary = {"scenario": scenario.name, "seed": seed, "outcome": "failed",
                "expected": scenario.expect_outcome, "passed": False, "object": None,
                "sim_time_s": 0.0, "wall_time_s": 0.0, "ticks": 0, "grasp_attempts": 0,

@@ -51,6 +51,7 @@ def tick_costs(seed: int = FIRST_SEED) -> tuple[list[float], float]:
     profile = scenario_profile(load_profile("sim"), scenario)
     reset_blackboard()
     hal = build_hal(profile, scene=scenario.scene(), human=scenario.human, seed=seed)
+    hal.lockstep = True
     spent = [0.0]
     for name in ("arm", "gripper", "ft_sensor", "camera", "human", "speech_in", "speech_out"):
         setattr(hal, name, _Timed(getattr(hal, name), spent))

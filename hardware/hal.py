@@ -33,6 +33,9 @@ class HAL:
     speech_in: SpeechInput | None = None
     speech_out: SpeechOutput | None = None
     world: object | None = None  # the MujocoWorld when the profile simulates one
+    # Scripted runs step sim time only between ticks: a behaviour's background job (say,
+    # perception) is then waited for, so its result arrives on the same tick every run.
+    lockstep: bool = False
     connected: list[str] = field(default_factory=list)
 
     def devices(self) -> dict[str, Device]:

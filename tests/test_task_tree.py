@@ -33,6 +33,7 @@ class Harness:
         profile = scenario_profile(load_profile("sim"), self.scenario)
         self.hal = build_hal(profile, scene=self.scenario.scene(), human=self.scenario.human,
                              seed=self.scenario.seed)
+        self.hal.lockstep = True
         self.hal.connect()
         self.runner = TreeRunner(create_pick_and_handover_tree(), self.hal)
         self.snap = None

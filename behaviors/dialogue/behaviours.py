@@ -184,8 +184,7 @@ class _DialogueBehaviour(py_trees.behaviour.Behaviour):
         if hal is None or not hasattr(hal, "speech_in") or not hasattr(hal, "speech_out"):
             raise RuntimeError(f"{self.name}: setup needs hal=... with speech_in and speech_out")
         self.speech_in, self.speech_out = hal.speech_in, hal.speech_out
-        if kwargs.get("clock") is not None:
-            self.clock = kwargs["clock"]
+        self.clock = kwargs.get("clock") or getattr(hal, "now", time.monotonic)
         for key, default in ((TURNS_KEY, []), (STOP_KEY, False), (OUTCOME_KEY, None),
                              (CONTEXT_KEY, DialogueContext()), (TARGET_KEY, None)):
             if not self.bb.exists(key):

@@ -103,6 +103,8 @@ class Perceive(py_trees.behaviour.Behaviour):
         if future is None:
             self.feedback_message = "not started"
             return Status.FAILURE
+        if getattr(self.hal, "lockstep", False):  # sim time waits for us: same tick every run
+            concurrent.futures.wait([future], timeout=self.timeout_s)
         if not future.done():
             waited = time.monotonic() - self._started
             if waited > self.timeout_s:
