@@ -20,9 +20,13 @@ class MoveArm(py_trees.behaviour.Behaviour):
     stopped, or there is no target; the motion is stopped if the behaviour is cancelled."""
 
     def __init__(self, name: str, target: Target, speed_mps: float | None = None,
-                 keys: tuple[str, ...] = (), joints: bool = False) -> None:
+                 keys: tuple[str, ...] = (), joints: bool = False,
+                 tolerance_m: float = 0.0) -> None:
         super().__init__(name)
         self.target, self.speed, self.joints = target, speed_mps, joints
+        # a held load sags an impedance-controlled arm a few millimetres below its target;
+        # a motion that stopped that close counts as arrived
+        self.tolerance_m = tolerance_m
         self.board = self.attach_blackboard_client(name=name)
         for key in keys:
             self.board.register_key(key=key, access=Access.READ)
@@ -61,7 +65,13 @@ class MoveArm(py_trees.behaviour.Behaviour):
             self.feedback_message = f"moving at {speed:.2f} m/s" if speed > 0.002 else "waiting"
             return Status.RUNNING
         self.feedback_message = progress.message
-        return Status.SUCCESS if progress.status == MotionStatus.REACHED else Status.FAILURE
+        if progress.status == MotionStatus.REACHED:
+            return Status.SUCCESS
+        if progress.status == MotionStatus.FAILED and "contact" not in progress.message and \
+                progress.position_error_m <= self.tolerance_m:
+            self.feedback_message = f"arrived within {progress.position_error_m * 1000:.0f} mm"
+            return Status.SUCCESS
+        return Status.FAILURE
 
     def terminate(self, new_status: Status) -> None:
         if new_status == Status.INVALID and self.started and self.hal is not None:

@@ -32,6 +32,7 @@ GRASP_KEY = "/grasp/active"  # the Grasp that holds the object
 CARRY_SPEED_MPS = 0.5  # the safety guard lowers it near the person
 PLACE_SPEED_MPS = 0.15
 LIFT_M = 0.10
+HOLDING_TOLERANCE_M = 0.015  # how close a move with the object in hand must end
 
 REPORTS = {
     "delivered": "There you are. Enjoy!",
@@ -82,10 +83,12 @@ def create_put_back(name: str = "Put back") -> py_trees.composites.Sequence:
     seq = py_trees.composites.Sequence(name, memory=True)
     keys = (GRASP_KEY,)
     seq.add_children([
-        MoveArm("Above the spot", _above_grasp(LIFT_M), keys=keys),
-        MoveArm("Set down", _above_grasp(0.005), PLACE_SPEED_MPS, keys=keys),
+        MoveArm("Above the spot", _above_grasp(LIFT_M), keys=keys,
+                tolerance_m=HOLDING_TOLERANCE_M),
+        MoveArm("Set down", _above_grasp(0.005), PLACE_SPEED_MPS, keys=keys,
+                tolerance_m=HOLDING_TOLERANCE_M),
         OpenGripper("Let go"),
-        MoveArm("Lift away", _above_grasp(LIFT_M), keys=keys),
+        MoveArm("Lift away", _above_grasp(LIFT_M), keys=keys, tolerance_m=HOLDING_TOLERANCE_M),
     ])
     return seq
 
@@ -133,8 +136,10 @@ def _explanation(board) -> str:
     outcome = board.get("/task/outcome") if board.exists("/task/outcome") else None
     if outcome in ("declined", "not_found"):
         return ""
+    if outcome == "not_taken":
+        return "You didn't take it, so I am putting it back on the table."
     attempts = board.get("/grasp/attempts") if board.exists("/grasp/attempts") else None
-    if attempts:
+    if attempts and attempts[-1].outcome == "failed":
         return f"Sorry, I could not pick it up: {attempts[-1].reason}."
     return "Sorry, something went wrong and I had to give up."
 
@@ -173,10 +178,11 @@ def create_pick_and_handover_tree() -> py_trees.behaviour.Behaviour:
     task = py_trees.composites.Sequence("Task", memory=True)
     carry = py_trees.composites.Sequence("Carry", memory=True)
     carry.add_children([
-        MoveArm("Lift", _above_grasp(LIFT_M), keys=(GRASP_KEY,)),
+        MoveArm("Lift", _above_grasp(LIFT_M), keys=(GRASP_KEY,),
+                tolerance_m=HOLDING_TOLERANCE_M),
         ComputeHandoverPose(),
         MoveArm("Carry to the person", _stored("/handover/pose"), CARRY_SPEED_MPS,
-                keys=("/handover/pose",)),
+                keys=("/handover/pose",), tolerance_m=HOLDING_TOLERANCE_M),
     ])
     give = py_trees.composites.Selector("Hand over or put back", memory=True)
     give.add_children([HandOver(), create_put_back()])

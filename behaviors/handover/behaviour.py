@@ -13,7 +13,7 @@ from behaviors.handover.pose import choose_handover_position, within_reach
 from behaviors.handover.release import PullDetector
 from hardware.interfaces import HardwareError
 
-HAND_NEAR_M = 0.15
+HAND_NEAR_M = 0.30  # the person's hand at the object: within its size of the TCP
 TAKE_TIMEOUT_S = 10.0
 SETTLE_S = 0.3  # the arm settles before the held load is measured
 OPEN_WIDTH_M = 0.07

@@ -16,7 +16,7 @@ import numpy as np
 REACH_M = 0.80  # how far from the body the person's hand can reach
 HAND_SPEED_MPS = 0.6
 WALK_SPEED_MPS = 1.0
-STILL_SPEED_MPS = 0.03
+STILL_SPEED_MPS = 0.08  # a held object sways a little; a moving arm is faster than this
 STILL_FOR_S = 0.3
 GRIP_STIFFNESS_N_PER_M = 600.0
 GRIP_DAMPING = 25.0
@@ -115,7 +115,7 @@ class SimulatedHuman:
     def _presented(self, obj: tuple[np.ndarray, np.ndarray, bool]) -> bool:
         pos, vel, lifted = obj
         near = np.linalg.norm(pos[:2] - self.body[:2]) <= REACH_M
-        return bool(lifted and near and np.linalg.norm(vel) < STILL_SPEED_MPS * 3)
+        return bool(lifted and near and np.linalg.norm(vel) < STILL_SPEED_MPS * 2)
 
     def _look_for_presented(self, t: float, objects) -> None:
         for i, (pos, vel, lifted) in enumerate(objects):

@@ -428,10 +428,10 @@ class MujocoWorld:
 
     def _object_observations(self) -> list[tuple[np.ndarray, np.ndarray, bool]]:
         d, out = self.data, []
-        for b in self.object_bodies:
-            pos = d.xpos[b].copy()
+        for b in self.object_bodies:  # the person looks at (and grips) the object's middle
+            pos = d.xipos[b].copy()
             vel = d.cvel[b][3:].copy()
-            out.append((pos, vel, bool(d.xipos[b][2] > 0.12)))
+            out.append((pos, vel, bool(pos[2] > 0.12)))
         return out
 
     def _update_human(self, dt: float) -> None:
