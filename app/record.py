@@ -48,17 +48,21 @@ class RunRecord:
         self._file = path.open("w", buffering=1)  # line-buffered: every line reaches the disk
         self.write({"type": "header", "wall_time": time.time(), **header})
 
-    def write(self, line: dict) -> None:
+    def write(self, line: dict, plain: bool = False) -> None:
+        """One line; ``plain`` lines hold only JSON types already and skip the conversion."""
         if self._file.closed:
             return
-        self._file.write(json.dumps(jsonable(line), separators=(",", ":")) + "\n")
+        self._file.write(json.dumps(line if plain else jsonable(line), separators=(",", ":"))
+                         + "\n")
         self._file.flush()
 
     def event(self, sim_time: float, kind: str, **data: Any) -> None:
         self.write({"type": "event", "t": round(sim_time, 4), "event": kind, **data})
 
-    def tick(self, number: int, sim_time: float, tree: list[dict], **data: Any) -> None:
-        self.write({"type": "tick", "n": number, "t": round(sim_time, 4), "tree": tree, **data})
+    def tick(self, number: int, sim_time: float, tree: list[dict]) -> None:
+        """The tree's snapshot: a list of plain dicts (name, status, feedback, ...)."""
+        self.write({"type": "tick", "n": number, "t": round(sim_time, 4), "tree": tree},
+                   plain=True)
 
     def close(self) -> None:
         if not self._file.closed:

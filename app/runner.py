@@ -66,6 +66,8 @@ class TreeRunner:
         self.last: TickSnapshot | None = None
         self._running_since: dict[str, float] = {}
         self._seen: dict[str, int] = {}
+        self._flat: list[tuple] = []
+        self._flatten(self.tree.root, 0)
         self.board = safety_board()
         self.tree.setup(timeout=15.0, hal=hal)
 
@@ -93,21 +95,24 @@ class TreeRunner:
 
     def snapshot(self, now: float) -> TickSnapshot:
         snap = TickSnapshot(self.ticks, now, self.root.status.value)
-        self._walk(self.root, 0, now, snap.behaviours)
+        running = self._running_since
+        out = snap.behaviours
+        for b, key, depth, kind in self._flat:
+            status = b.status
+            if status == Status.RUNNING:
+                since = running.setdefault(key, now)
+            else:
+                since = running.pop(key, None)
+            out.append(BehaviourSnapshot(key, b.name, depth, kind, status.value,
+                                         b.feedback_message or "",
+                                         round(now - since, 3) if since is not None else 0.0))
         return snap
 
-    def _walk(self, b, depth: int, now: float, out: list) -> None:
-        key = str(b.id)
-        if b.status == Status.RUNNING:
-            self._running_since.setdefault(key, now)
-        else:
-            self._running_since.pop(key, None)
-        since = self._running_since.get(key)
-        out.append(BehaviourSnapshot(key, b.name, depth, _kind(b), b.status.value,
-                                     b.feedback_message or "",
-                                     round(now - since, 3) if since is not None else 0.0))
+    def _flatten(self, b, depth: int) -> None:
+        """The tree in display order, with what never changes computed once."""
+        self._flat.append((b, str(b.id), depth, _kind(b)))
         for child in b.children:  # a decorator lists its child here too
-            self._walk(child, depth + 1, now, out)
+            self._flatten(child, depth + 1)
 
     def _record_new_events(self, now: float) -> None:
         storage = py_trees.blackboard.Blackboard.storage
