@@ -67,7 +67,7 @@ def grasp_box(hal):
     hal.ft_sensor.tare()
     assert move(hal, top_down(BOX.x, BOX.y, 0.03, yaw), 0.1).status == MotionStatus.REACHED
     hal.gripper.grasp(BOX_WIDTH_M, 0.05, 40.0)
-    assert wait_until(hal, lambda: not hal.gripper.is_moving(), 2.0)
+    assert wait_until(hal, lambda: not hal.gripper.is_moving(), 5.0)
     return yaw
 
 

@@ -373,11 +373,13 @@ class MujocoWorld:
         return float(np.sum(self.data.qpos[self.finger_qadr]))
 
     def _gripper_force(self, dt: float) -> float:
-        g = self.gripper
-        if g.contact:  # squeezing: each finger presses with the commanded force
-            return -2.0 * g.force
-        qpos, qvel = self.data.qpos, self.data.qvel
+        g, qpos, qvel = self.gripper, self.data.qpos, self.data.qvel
         w = float(qpos[7] + qpos[8])  # the fingers follow the arm's joints (checked in load)
+        if g.contact:  # squeezing: each finger presses with the commanded force...
+            if w > 0.001:
+                return -2.0 * g.force
+            # ...until the object has slipped out: closed on nothing, stop pressing
+            g.contact, g.target_width, g.ref_width = False, 0.0, 0.0
         w_dot = float(qvel[7] + qvel[8])
         step = g.speed * dt
         g.ref_width += min(max(g.target_width - g.ref_width, -step), step)
