@@ -5,7 +5,8 @@ The method, all vectorised numpy on a voxel-thinned cloud:
 1. **Completion.** One camera sees an object from one side, and an antipodal pair needs
    both. Every kind on the table is symmetric under a half turn about its vertical axis
    (a cup up to its handle), so a one-sided cloud is completed by rotating it half a turn
-   about that axis (the perception centroid, or an estimate from the normals and the top).
+   about that axis (the perception centroid, or an estimate from the normals and the top);
+   sides seen only edge-on are added as walls under the outline of the top face.
 2. **Contact pairs.** Seeds against all side-facing points: a pair is antipodal when the
    line between the two points lies inside both friction cones and is near horizontal
    (nothing can close under an object standing on the table), and its length fits the
@@ -221,6 +222,43 @@ def mirror_complete(points: np.ndarray, normals: np.ndarray,
     return np.vstack((points, p2)), np.vstack((normals, n2))
 
 
+def extrude_top(points: np.ndarray, normals: np.ndarray, table_z: float = 0.0,
+                step_m: float = 0.004) -> tuple[np.ndarray, np.ndarray]:
+    """Side walls under the outline of the object's top face, down to the table.
+
+    An elevated camera sees the whole top of an object but may see a side only at a grazing
+    angle (a box turned edge-on), too thinly to hold on to. Objects standing on a table have
+    no overhang below their top face here (box, can, cup rim; a bottle's and a ball's top is
+    their narrowest part, so the walls fall inside them), so the top's convex outline,
+    extruded down, is where the sides are at least. Normals point horizontally outwards."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    z_top = float(points[:, 2].max())
+    top = points[(normals[:, 2] > 0.9) & (points[:, 2] > z_top - 0.008)]
+    empty = np.zeros((0, 3))
+    if len(top) < 10 or z_top - table_z < 0.01:
+        return empty, empty
+    try:
+        hull = top[ConvexHull(top[:, :2]).vertices, :2]
+    except (QhullError, ValueError):
+        return empty, empty
+    a, b = hull, np.roll(hull, -1, axis=0)
+    edge = b - a
+    length = np.linalg.norm(edge, axis=1)
+    out = np.stack((edge[:, 1], -edge[:, 0]), axis=1) / np.maximum(length, 1e-9)[:, None]
+    if np.mean(np.einsum("ij,ij->i", out, a - hull.mean(axis=0))) < 0:
+        out = -out  # the hull's winding: make the normals point away from its centre
+    per_edge = np.maximum(1, np.ceil(length / step_m)).astype(int)
+    t = np.concatenate([(np.arange(n) + 0.5) / n for n in per_edge])
+    e = np.repeat(np.arange(len(hull)), per_edge)
+    xy = a[e] + t[:, None] * edge[e]
+    heights = np.arange(z_top - 0.003, table_z + 0.003, -step_m)
+    pts = np.column_stack((np.repeat(xy, len(heights), axis=0),
+                           np.tile(heights, len(xy))))
+    nrm = np.column_stack((np.repeat(out[e], len(heights), axis=0), np.zeros(len(pts))))
+    return pts, nrm
+
+
 def completed_points(points: np.ndarray, normals: np.ndarray,
                      center: np.ndarray | None = None) -> np.ndarray:
     """An object's points with its unseen back completed when the view was one-sided: what
@@ -318,7 +356,9 @@ def plan_grasps(object_points: np.ndarray, object_normals: np.ndarray,
     # 1. completion and thinning
     axis_xy = np.asarray(center, float)[:2] if center is not None else estimate_axis(pts, nrm)
     if cfg.complete == "always" or (cfg.complete == "auto" and one_sided(nrm)):
+        walls = extrude_top(pts, nrm, table_z)
         pts, nrm = mirror_complete(pts, nrm, axis_xy)
+        pts, nrm = np.vstack((pts, walls[0])), np.vstack((nrm, walls[1]))
     voxel = cfg.voxel_m
     keep = voxel_thin(pts, voxel)
     while len(keep) > cfg.max_points:
@@ -630,7 +670,7 @@ def _evaluate_family(fam: str, mid: np.ndarray, axis: np.ndarray, pair_w: np.nda
     return {"family": np.full(len(sel), fam), "rot": rot[sel], "tcp": tcp[sel],
             "shift": shift[sel], "width": width[sel], "opening": o[keep],
             "openings": openings[sel], "open_ok": same, "shifts": s_k[sel],
-            "pair_width": pair_w[sel], "antipodal": antip[keep], "centring": centring[keep],
+            "antipodal": antip[keep], "centring": centring[keep],
             "pads": pads[keep]}
 
 
