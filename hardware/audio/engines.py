@@ -24,12 +24,20 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from hardware.audio.grammar import COLORS, KINDS, build_jsgf, grammar_regex, in_grammar
+from hardware.audio.grammar import (
+    COLORS,
+    CONTEXTS,
+    KINDS,
+    build_jsgf,
+    grammar_regex,
+    in_grammar,
+)
 from hardware.interfaces import ConnectionFailed, DeviceFault, Heard
 
 RATE_HZ = 16000
 PAD_S = 0.3  # silence added around an utterance: the decoder needs leading/trailing silence
-DITHER = 30.0  # noise floor (int16 units): digital silence breaks the MFCC log energies
+DITHER = 100.0  # noise floor (int16 units): digital silence breaks the MFCC log energies
+# (100 rather than 30: +2 % command accuracy on our development set of synthesised speech)
 
 
 def condition(pcm: np.ndarray, seed: int = 0) -> np.ndarray:
@@ -55,6 +63,10 @@ class Engine:
     def set_vocabulary(self, words: Iterable[str]) -> None:
         """Object words currently on the table (colours and kinds); optional."""
 
+    def set_context(self, expecting: str | None) -> None:
+        """What the dialogue just asked for (``request``, ``answer``, ``clarify``; None =
+        anything); optional."""
+
     def recognize(self, pcm: np.ndarray) -> Heard:
         raise NotImplementedError
 
@@ -71,9 +83,26 @@ class PocketSphinxGrammar(Engine):
         self.table_only = table_only
         self._decoders: dict[float | None, object] = {}
         self._colors, self._kinds = list(COLORS), list(KINDS)
+        self.context = "any"
         self._jsgf = build_jsgf(self._colors, self._kinds)
         self._regex = grammar_regex(self._colors, self._kinds)
-        self._loaded: dict[float | None, str] = {}
+        self._loaded: dict[tuple[float | None, str], str] = {}
+        self._active: dict[float | None, str] = {}
+
+    def set_context(self, expecting: str | None) -> None:
+        """Decode against the sentences of one dialogue state (:data:`CONTEXTS`); None or
+        ``any``: every sentence."""
+        context = expecting or "any"
+        if context not in CONTEXTS:
+            raise ValueError(f"unknown speech context {expecting!r} "
+                             f"(allowed: {', '.join(CONTEXTS)})")
+        if context != self.context:
+            self.context = context
+            self._rebuild()
+
+    def _rebuild(self) -> None:
+        self._jsgf = build_jsgf(self._colors, self._kinds, self.context)
+        self._regex = grammar_regex(self._colors, self._kinds, self.context)
 
     def set_vocabulary(self, words: Iterable[str]) -> None:
         """The object words on the table. With ``table_only`` the grammar offers just these
@@ -100,8 +129,7 @@ class PocketSphinxGrammar(Engine):
             colors = list(COLORS)
             kinds = list(KINDS) + [k for k in table_kinds if k not in KINDS]
         self._colors, self._kinds = colors, kinds
-        self._jsgf = build_jsgf(colors, kinds)
-        self._regex = grammar_regex(colors, kinds)
+        self._rebuild()
 
     def _decoder(self, warp: float | None):
         if warp not in self._decoders:
@@ -114,10 +142,14 @@ class PocketSphinxGrammar(Engine):
             self._decoders[warp] = pocketsphinx.Decoder(
                 loglevel="FATAL", wip=1e-3, fwdflat=False, bestpath=False, **kw)
         dec = self._decoders[warp]
-        if self._loaded.get(warp) != self._jsgf:
-            dec.add_jsgf_string("handover", self._jsgf)
-            dec.activate_search("handover")
-            self._loaded[warp] = self._jsgf
+        search = f"handover_{self.context}"  # one search per context: switching is free
+        if self._loaded.get((warp, search)) != self._jsgf:
+            dec.add_jsgf_string(search, self._jsgf)
+            self._loaded[(warp, search)] = self._jsgf
+            self._active.pop(warp, None)
+        if self._active.get(warp) != search:  # (Decoder.current_search crashes when unset)
+            dec.activate_search(search)
+            self._active[warp] = search
         return dec
 
     def warm_up(self) -> None:
@@ -228,36 +260,41 @@ def fuzzy_vocabulary(text: str) -> str:
 
 
 class Cascade(Engine):
-    """Try engines in order; the first whose answer is a valid command wins, else the best
-    (highest confidence) answer. Decode time is the sum."""
+    """PocketSphinx proposes, whisper checks (:mod:`hardware.audio.rescore`): whisper scores
+    the grammar's hypothesis by teacher forcing and corrects a colour, a kind or the intent
+    when it clearly hears another one of the grammar's words; a sentence whisper finds
+    unlikely is returned as doubtful (confidence 0.3). Decode time is the sum."""
 
     name = "cascade"
 
-    def __init__(self, engines: list[Engine]) -> None:
-        self.engines = engines
+    def __init__(self, grammar: PocketSphinxGrammar, verifier) -> None:
+        self.grammar = grammar
+        self.verifier = verifier
 
     def set_vocabulary(self, words: Iterable[str]) -> None:
-        words = list(words)
-        for e in self.engines:
-            e.set_vocabulary(words)
+        self.grammar.set_vocabulary(words)
+
+    def set_context(self, expecting: str | None) -> None:
+        self.grammar.set_context(expecting)
 
     def warm_up(self) -> None:
-        for e in self.engines:
-            if hasattr(e, "warm_up"):
-                e.warm_up()
+        self.grammar.warm_up()
+        self.verifier.scorer.load()
 
     def recognize(self, pcm: np.ndarray) -> Heard:
-        total = 0.0
-        best: Heard | None = None
-        for e in self.engines:
-            h = e.recognize(pcm)
-            total += h.decode_s
-            if best is None or h.confidence > best.confidence:
-                best = h
-            if h.confidence >= 0.5:
-                break
-        assert best is not None
-        return Heard(best.text, best.confidence, total, best.source)
+        t0 = time.perf_counter()
+        heard = self.grammar.recognize(pcm)
+        g = self.grammar
+        text = heard.text if heard.confidence >= 0.5 else ""
+        verdict = self.verifier.verify(pcm, text, g.context, g._colors, g._kinds)
+        elapsed = time.perf_counter() - t0
+        if verdict.text and in_grammar(verdict.text, g._regex) and _valid_command(verdict.text):
+            source = f"{self.name}:" + (f"whisper-{verdict.changed}" if verdict.changed
+                                         else "pocketsphinx")
+            if self.verifier.doubtful(verdict):
+                return Heard(verdict.text, 0.3, elapsed, source + ":doubtful")
+            return Heard(verdict.text, 0.7 if verdict.changed else 0.8, elapsed, source)
+        return Heard(heard.text, min(heard.confidence, 0.2), elapsed, f"{self.name}:partial")
 
 
 class Online(Engine):
@@ -302,9 +339,11 @@ def make_engine(name: str, options: dict | None = None) -> Engine:
     if name == "whisper":
         return Whisper(model=options.get("whisper_model"))
     if name == "cascade":
-        return Cascade([PocketSphinxGrammar(warps=options.get("warps", (None, 0.9, 1.05)),
-                                            table_only=options.get("table_only", False)),
-                        Whisper(model=options.get("whisper_model"))])
+        from hardware.audio.rescore import Verifier, WhisperScorer
+
+        return Cascade(PocketSphinxGrammar(warps=options.get("warps", (None, 0.9, 1.05)),
+                                           table_only=options.get("table_only", False)),
+                       Verifier(WhisperScorer(options.get("whisper_model"))))
     if name == "online":
         if not options.get("online"):
             raise ValueError("engine 'online' needs the network: set online: true explicitly")
