@@ -10,7 +10,9 @@ import pytest
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 REPO = Path(__file__).resolve().parents[1]
-SHARED = REPO.parent / "shared"
+# ../shared beside the checkout when it is there; otherwise the copies kept in the repo
+# (scenarios/ mirrors ../shared/scenarios, checked by test_scenario_files)
+SHARED = REPO.parent / "shared" if (REPO.parent / "shared" / "scenarios").is_dir() else REPO
 
 
 def wait_until(hal, predicate, timeout_s: float, step_s: float = 0.01) -> bool:

@@ -77,3 +77,10 @@ def test_invalid_yaml_and_missing_file(tmp_path):
     (tmp_path / "empty").mkdir()
     with pytest.raises(ConfigError, match="no scenario files"):
         scenario_files(tmp_path / "empty")
+
+
+def test_the_repo_keeps_an_exact_copy_of_the_acceptance_scenarios():
+    from conftest import REPO
+
+    for path in SCENARIOS:
+        assert (REPO / "scenarios" / path.name).read_text() == path.read_text()
