@@ -18,6 +18,7 @@ COMMAND_MODULES = [
     "app.commands.transcribe",
     "app.commands.say",
     "app.commands.run",
+    "app.commands.console",
 ]
 
 

@@ -1,0 +1,1 @@
+"""The console's widgets: tree, robot panel, force plot, transcript, log, blackboard."""
