@@ -4,7 +4,7 @@ the behaviour starts, so one class serves every named move of the task."""
 
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 import py_trees

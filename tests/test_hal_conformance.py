@@ -9,8 +9,8 @@ import time
 
 import numpy as np
 import pytest
-
 from conftest import wait_until
+
 from hardware.interfaces import (
     CommandRejected,
     DeviceFault,

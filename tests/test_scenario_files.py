@@ -6,9 +6,9 @@ import copy
 
 import pytest
 import yaml
+from conftest import SHARED
 
 from app.scenario import load_scenario, scenario_files
-from conftest import SHARED
 from hardware.config import ConfigError
 
 SCENARIOS = sorted((SHARED / "scenarios").glob("*.yaml"))

@@ -9,11 +9,11 @@ import subprocess
 import sys
 
 import pytest
+from conftest import SHARED
 
 from app.record import read_record
 from app.scenario import load_scenario
 from app.scripted import run_scenario
-from conftest import SHARED
 from hardware.profile import load_profile
 
 SCENARIOS = sorted((SHARED / "scenarios").glob("*.yaml"))

@@ -10,12 +10,12 @@ import numpy as np
 import py_trees
 import pytest
 import yaml
+from conftest import SHARED
 
 from app.runner import TreeRunner, reset_blackboard
 from app.scenario import parse_scenario
 from app.scripted import scenario_profile
 from behaviors.safety.behaviour import press_estop
-from conftest import SHARED
 from hardware.hal import build_hal
 from hardware.interfaces import MotionStatus
 from hardware.profile import load_profile

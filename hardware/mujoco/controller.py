@@ -13,6 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
+from hardware.fr3_model import TCP_FRAME, fr3_model
 from hardware.interfaces import MotionStatus
 from hardware.mujoco.control_law import (
     cartesian_impedance,
@@ -20,7 +21,6 @@ from hardware.mujoco.control_law import (
     nullspace_projector,
     path_reference,
 )
-from hardware.fr3_model import TCP_FRAME, fr3_model
 from hardware.mujoco.scene import TORQUE_LIMITS
 
 ACCEL_MPS2 = 1.5  # path acceleration (m/s^2): gentle enough to carry a cup

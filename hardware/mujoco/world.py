@@ -19,10 +19,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 os.environ.setdefault("MUJOCO_GL", "egl")
-import mujoco  # noqa: E402  (MUJOCO_GL must be set before the import)
+import mujoco
 
-from hardware.interfaces import DeviceFault, MotionStatus  # noqa: E402
-from hardware.mujoco.controller import (  # noqa: E402
+from hardware.interfaces import DeviceFault, MotionStatus
+from hardware.mujoco.controller import (
     REACHED_POS_M,
     REACHED_ROT_RAD,
     REACHED_SPEED_MPS,
@@ -33,9 +33,9 @@ from hardware.mujoco.controller import (  # noqa: E402
     MotionState,
     pose_error,
 )
-from hardware.mujoco.human import HumanConfig, SimulatedHuman  # noqa: E402
-from hardware.mujoco.objects import SPECS  # noqa: E402
-from hardware.mujoco.scene import (  # noqa: E402
+from hardware.mujoco.human import HumanConfig, SimulatedHuman
+from hardware.mujoco.objects import SPECS
+from hardware.mujoco.scene import (
     ARM_JOINTS,
     FINGER_JOINTS,
     HOME_Q,
