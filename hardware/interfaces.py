@@ -20,7 +20,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-
 # ---------------------------------------------------------------- errors
 
 
@@ -315,6 +314,11 @@ class SpeechInput(Device):
 
     def set_vocabulary(self, words: list[str]) -> None:
         """Words the recogniser should expect (objects on the table); optional."""
+
+    def set_context(self, expecting: str | None) -> None:
+        """What the dialogue just asked for, so the recogniser can expect those sentences:
+        ``request`` (what to bring), ``answer`` (a yes/no question), ``clarify`` (which one),
+        None (anything); optional."""
 
 
 class SpeechOutput(Device):

@@ -120,6 +120,9 @@ class _Exchange:
 
     def _listen(self) -> None:
         self.owner.speech_in.set_vocabulary(self.owner.vocabulary())
+        set_context = getattr(self.owner.speech_in, "set_context", None)
+        if set_context is not None:  # what was asked: the recogniser expects its answers
+            set_context(self.owner.expecting)
         self.owner.speech_in.listen(self.timeout_s)
         self.phase = "listening"
 
@@ -160,7 +163,11 @@ class _Exchange:
 
 
 class _DialogueBehaviour(py_trees.behaviour.Behaviour):
-    """Shared plumbing: devices, blackboard, turn log, stop detection."""
+    """Shared plumbing: devices, blackboard, turn log, stop detection. ``expecting`` is what
+    the behaviour asks for, passed to the speech input before each listen (``request``,
+    ``answer``, ``clarify``)."""
+
+    expecting: str | None = "request"
 
     def __init__(self, name: str, objects_key: str = OBJECTS_KEY,
                  timeout_s: float = DEFAULT_TIMEOUT_S, reprompts: int = 1) -> None:
@@ -375,6 +382,8 @@ class Clarify(_DialogueBehaviour):
     (``max_attempts`` questions). SUCCESS at once when nothing is ambiguous. no/cancel or
     silence → ``declined``; an answer naming something absent → asked again."""
 
+    expecting = "clarify"
+
     def __init__(self, name: str = "Clarify", max_attempts: int = 2,
                  timeout_s: float = DEFAULT_TIMEOUT_S, reprompts: int = 1,
                  objects_key: str = OBJECTS_KEY) -> None:
@@ -446,6 +455,8 @@ class Confirm(_DialogueBehaviour):
     silence → re-asked ``reasks`` times, then counts as no (``declined``); a correction
     ("no, the blue one") changes the target and asks again; anything else is asked again up
     to ``max_unclear`` times, then ``declined``."""
+
+    expecting = "answer"
 
     def __init__(self, name: str = "Confirm", reasks: int = 1, max_unclear: int = 2,
                  timeout_s: float = DEFAULT_TIMEOUT_S, objects_key: str = OBJECTS_KEY) -> None:

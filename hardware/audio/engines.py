@@ -48,11 +48,16 @@ def condition(pcm: np.ndarray, seed: int = 0) -> np.ndarray:
     return np.clip(x, -32768, 32767).astype(np.int16)
 
 
-def _valid_command(text: str) -> bool:
-    """A hypothesis the dialogue parser understands as something other than 'unknown'."""
+def parse_intent(text: str) -> str:
+    """The dialogue parser's intent for ``text``."""
     from behaviors.dialogue.parse import parse  # pure-Python algorithm module, no py_trees
 
-    return parse(text).intent != "unknown"
+    return parse(text).intent
+
+
+def _valid_command(text: str) -> bool:
+    """A hypothesis the dialogue parser understands as something other than 'unknown'."""
+    return parse_intent(text) != "unknown"
 
 
 class Engine:
@@ -292,6 +297,10 @@ class Cascade(Engine):
             source = f"{self.name}:" + (f"whisper-{verdict.changed}" if verdict.changed
                                          else "pocketsphinx")
             if self.verifier.doubtful(verdict):
+                if parse_intent(verdict.text) == "yes":
+                    # A yes is the one answer that makes the robot act: one whisper doubts
+                    # is not passed on (the dialogue hears nothing and asks again).
+                    return Heard("", 0.0, elapsed, f"{source}:doubtful-yes:{verdict.text}")
                 return Heard(verdict.text, 0.3, elapsed, source + ":doubtful")
             return Heard(verdict.text, 0.7 if verdict.changed else 0.8, elapsed, source)
         return Heard(heard.text, min(heard.confidence, 0.2), elapsed, f"{self.name}:partial")

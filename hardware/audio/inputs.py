@@ -39,6 +39,7 @@ class _Base(SpeechInput):
         self._deadline: float | None = None
         self._result: Heard | None = None
         self._vocabulary: list[str] = []
+        self._context: str | None = None
 
     def connect(self) -> None:
         self._connected = True
@@ -57,6 +58,21 @@ class _Base(SpeechInput):
 
     def set_vocabulary(self, words: list[str]) -> None:
         self._vocabulary = list(words)
+
+    def set_context(self, expecting: str | None) -> None:
+        from hardware.audio.grammar import CONTEXTS
+
+        if expecting is not None and expecting not in CONTEXTS:
+            raise ValueError(f"unknown speech context {expecting!r} "
+                             f"(allowed: {', '.join(CONTEXTS)})")
+        self._context = expecting
+
+    def _prime(self, engine: Engine, vocabulary: list[str], context: str | None) -> None:
+        """Give the engine the table's words and the dialogue's context before decoding."""
+        engine.set_vocabulary(vocabulary)
+        set_context = getattr(engine, "set_context", None)  # optional for an engine
+        if set_context is not None:
+            set_context(context)
 
     def cancel(self) -> None:
         self._deadline = None
@@ -134,7 +150,7 @@ class TextSpeechInput(_Base):
             if self._engine is None:
                 raise DeviceFault("an audio entry needs a speech engine (backend 'text' has none)")
             pcm, _ = read_wav(entry["audio"])
-            self._engine.set_vocabulary(self._vocabulary)
+            self._prime(self._engine, self._vocabulary, self._context)
             return self._engine.recognize(pcm)
         raise DeviceFault(f"unknown dialogue entry {entry!r}")
 
@@ -195,11 +211,11 @@ class WavSpeechInput(_Base):
         if path is None:
             self._worker = None
             return
-        vocab = list(self._vocabulary)
+        vocab, context = list(self._vocabulary), self._context
 
         def job() -> Heard:
             pcm, _ = read_wav(path)
-            self.engine.set_vocabulary(vocab)
+            self._prime(self.engine, vocab, context)
             return self.engine.recognize(pcm)
 
         self._worker = _Worker(job)
@@ -279,7 +295,7 @@ class MicrophoneSpeechInput(_Base):
         self._check()
         self._result = None
         sr, mic, rec = self._sr, self._mic, self._recognizer
-        vocab = list(self._vocabulary)
+        vocab, context = list(self._vocabulary), self._context
 
         def job() -> Heard:
             import numpy as np
@@ -291,7 +307,7 @@ class MicrophoneSpeechInput(_Base):
             except sr.WaitTimeoutError:
                 return timeout_heard()
             pcm = np.frombuffer(audio.get_raw_data(convert_rate=16000, convert_width=2), "<i2")
-            self.engine.set_vocabulary(vocab)
+            self._prime(self.engine, vocab, context)
             return self.engine.recognize(pcm)
 
         self._worker = _Worker(job)

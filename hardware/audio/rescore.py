@@ -85,7 +85,7 @@ class WhisperScorer:
     """Scores sentences against audio with whisper (teacher forcing over a short window)."""
 
     def __init__(self, model_dir: str | None = None, threads: int = 1,
-                 extra_s: float = 1.0) -> None:
+                 extra_s: float = 0.5) -> None:
         self.model_dir = model_dir
         self.threads = threads
         self.extra_s = extra_s
@@ -226,12 +226,35 @@ class Verdict:
     mean: float  # whisper's mean log-probability per token of ``text`` (-inf: not scored)
 
 
+def _object_rewrites(words: list[str], colors: list[str], kinds: list[str]) -> list[str]:
+    """A sentence whose object phrase names no colour ("the bottle", "a cup"), with the
+    phrase replaced by "the <colour> <kind>" for every colour and kind offered (at most 12):
+    the grammar decoder drops a colour it cannot match ("could you pass me the bottle" for
+    "... the purple cup"); one with a colour gets its one-word variants only."""
+    at = next((i for i, w in enumerate(words) if w in kinds), None)
+    if at is None:
+        return []
+    start = at
+    while start > 0 and (words[start - 1] in colors or words[start - 1] in ("the", "a")):
+        start -= 1
+    if any(w in colors for w in words[start:at]):
+        return []
+    out = []
+    for c in colors:
+        for k in kinds:
+            v = " ".join(words[:start] + ["the", c, k] + words[at + 1:])
+            if v != " ".join(words) and v not in out:
+                out.append(v)
+    return out[:12]
+
+
 #: Heard intent → the intents whisper may turn it into. Whisper never removes a stop, never
-#: flips a yes into a no or back (it confuses "that's right" and "not right" itself), and
-#: turns a cancel only into a stop: the corrections that make a wrong answer costly are left
-#: to the confirmation step.
+#: flips a yes into a no or back (it confuses "that's right" and "not right" itself), turns a
+#: cancel only into a stop, and gives nothing but a stop or a cancel to speech the grammar
+#: found no sentence for (out-of-grammar speech mostly: "open the door" must not become
+#: "help", let alone "yes").
 ALLOWED_SWITCHES: dict[str | None, set[str]] = {
-    None: {"request", "yes", "no", "stop", "cancel", "greet", "help"},  # nothing valid heard
+    None: {"stop", "cancel"},  # nothing valid heard
     "request": {"yes", "no", "stop", "cancel", "greet", "help"},
     "greet": {"yes", "no", "stop", "cancel", "help"},
     "help": {"yes", "no", "stop", "cancel", "greet"},
@@ -255,7 +278,7 @@ class Verifier:
     - a short sentence replaces it when ``logprob + word_bonus * tokens`` is
       ``intent_margin`` higher (``yes_margin`` more to become a yes), only for a hypothesis
       of at most ``intent_words`` words when it is a request, and only along
-      :data:`ALLOWED_SWITCHES`;
+      :data:`ALLOWED_SWITCHES`, and only to a sentence whisper does not doubt;
     - the answer is doubtful when its mean log-probability per token is under
       ``doubt_below``.
 
@@ -264,7 +287,9 @@ class Verifier:
 
     def __init__(self, scorer: WhisperScorer, slot_margin: float = 1.0, gate: float = 1.0,
                  intent_margin: float = 3.0, yes_margin: float = 1.0, word_bonus: float = 1.0,
-                 intent_words: int = 3, candidates: int = 3, doubt_below: float = -4.5) -> None:
+                 intent_words: int = 3, candidates: int = 3, doubt_below: float = -4.5,
+                 rewrite_objects: bool = True) -> None:
+        self.rewrite_objects = rewrite_objects
         self.scorer = scorer
         self.slot_margin = slot_margin
         self.gate = gate
@@ -300,6 +325,12 @@ class Verifier:
             for alt in pool:
                 if alt != w:
                     candidates.append(" ".join(words[:i] + [alt] + words[i + 1:]))
+        if heard == "request" and self.rewrite_objects:
+            # the whole object phrase, for a colour the decoder dropped ("could you pass me
+            # the bottle" for "... the purple cup")
+            for variant in _object_rewrites(words, colors, kinds):
+                if variant not in candidates:
+                    candidates.append(variant)
         n_slots = len(candidates)
         enc = self.scorer.encode(pcm)
         if heard != "request" or len(words) <= self.intent_words:
@@ -323,20 +354,20 @@ class Verifier:
         if not candidates:
             return Verdict("", "", -math.inf)
         scores = self.scorer.score_many(enc, candidates)
-        best, changed = (0, "") if words else (None, "")
-        for j in range(1, n_slots) if words else ():
-            if scores[j][0] - scores[0][0] > self.slot_margin and (
-                    best == 0 or scores[j][0] > scores[best][0]):
-                best, changed = j, "slot"
-
         def bonus(j: int) -> float:
             return scores[j][0] + self.word_bonus * scores[j][1]
+
+        best, changed = (0, "") if words else (None, "")
+        for j in range(1, n_slots) if words else ():
+            if bonus(j) - bonus(0) > self.slot_margin and (best == 0 or bonus(j) > bonus(best)):
+                best, changed = j, "slot"
 
         if len(candidates) > n_slots:
             j = max(range(n_slots, len(candidates)), key=bonus)
             into_yes = parse(candidates[j]).intent == "yes" and heard != "yes"
             need = self.intent_margin + (self.yes_margin if into_yes else 0.0)
-            if best is None or bonus(j) - bonus(best) > need:
+            believed = scores[j][0] / max(1, scores[j][1]) >= self.doubt_below
+            if believed and (best is None or bonus(j) - bonus(best) > need):
                 best, changed = j, "intent"
         if best is None:
             return Verdict("", "", -math.inf)
