@@ -4,8 +4,16 @@ Figures:
 - parser accuracy (intent, kind, colour, target, whether a question is asked) on the shared
   dev file and on tests/data/utterances-extra.tsv (unseen phrasings);
 - command accuracy (intent and slots all right) of the speech engines on commands synthesised
-  here with espeak-ng (through pyttsx3) across voices and speaking rates, each decoded with the
-  objects of a table that holds what it asks for; and decode time / audio length.
+  here with the espeak-ng command line (pyttsx3 when it is missing) in 6 voices at 3 speaking
+  rates, every voice meeting every rate: the first benchmark's 72 commands unchanged
+  (``*_first72_*``), as many again from a second seed, and corrections and picks. Each is
+  decoded with the objects of a table that holds what it asks for, in the dialogue state it
+  is said in (what the robot had just asked: a request when asked what to bring, yes/no when
+  confirming, stop and cancel in both), as the dialogue behaviours tell the recogniser; and
+  decode time / audio length;
+- the same engines on the first 36 commands in 3 voices outside the goal (``*_other_voices``),
+  on speech outside the grammar (how often it comes out as a confident command, or as a yes),
+  and pocketsphinx without any dialogue context.
 Nothing is written to the repository: the audio lives in a temporary directory.
 """
 

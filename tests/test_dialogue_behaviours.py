@@ -334,3 +334,51 @@ def test_understand_without_anything_heard_fails() -> None:
     understand.tick_once()
     assert understand.status == Status.FAILURE
     assert understand.feedback_message == "nothing heard yet"
+
+
+class _ContextRecordingInput(TextSpeechInput):
+    """The text input, noting the context each listen was primed with."""
+
+    def __init__(self, entries, clock) -> None:
+        super().__init__(entries, clock=clock)
+        self.contexts: list[str | None] = []
+
+    def set_context(self, expecting) -> None:
+        super().set_context(expecting)
+        self.contexts.append(expecting)
+
+
+def test_each_stage_tells_the_recogniser_what_it_asked() -> None:
+    board([Obj("cup", "red"), Obj("cup", "blue")])
+    clock = Clock()
+    speech_in = _ContextRecordingInput(["hello", "bring me the cup", "the blue one", "yes"],
+                                       clock)
+    speech_out = ConsoleSpeechOutput(stream=False)
+    speech_in.connect()
+    speech_out.connect()
+    tree = create_dialogue_subtree(timeout_s=5.0)
+    setup(tree, SimpleNamespace(speech_in=speech_in, speech_out=speech_out), clock)
+    tick_until_done(tree, clock)
+    assert tree.status == Status.SUCCESS
+    # Listen, Understand (after the greeting), Clarify, Confirm
+    assert speech_in.contexts == ["request", "request", "clarify", "answer"]
+
+
+def test_a_speech_input_without_set_context_still_works() -> None:
+    class Old:  # a speech input written before contexts existed
+        def __init__(self, inner) -> None:
+            self.inner = inner
+
+        def __getattr__(self, name):
+            if name == "set_context":
+                raise AttributeError(name)
+            return getattr(self.inner, name)
+
+    board([Obj("cup", "red")], RED_CUP)
+    hal, clock = rig(["yes"])
+    hal = SimpleNamespace(speech_in=Old(hal.speech_in), speech_out=hal.speech_out)
+    confirm = Confirm(timeout_s=1.0)
+    setup(confirm, hal, clock)
+    confirm.tick_once()
+    confirm.tick_once()
+    assert confirm.status == Status.SUCCESS

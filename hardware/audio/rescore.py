@@ -2,23 +2,24 @@
 
 faster-whisper's tiny.en transcribes these commands worse than the grammar decoder does (it
 writes "card" for "can", "Good meat in the box" for "give me the box"), but it is a good
-*judge*: given the audio and a sentence, it tells how likely that sentence is. So the grammar
-decoder proposes, and whisper checks, by teacher forcing (one decoder pass over the sentence,
-no generation):
+*judge*: given the audio and a sentence, it tells how likely that sentence is (teacher forcing:
+one batched decoder pass over given sentences, no generation). So the grammar decoder
+proposes and whisper checks (:class:`Verifier`):
 
-- **slots**: at each colour or kind word of the hypothesis, whisper's distribution over the
-  grammar's colours (kinds) at that position; a clearly better one replaces it ("yellow ball" →
-  "yellow cup" when whisper hears a cup);
-- **intent**: the first word of the hypothesis against the first words of the context's other
-  sentences ("help", "stop", "yes", "never mind"...): when whisper is clearly surer that the
-  person said "help" than "the", the answer is "help";
-- **confidence**: the mean log-probability per token of the final sentence. Speech outside the
-  grammar that PocketSphinx forced onto a command scores low; the answer is then marked
-  doubtful (confidence < 0.5), so a caller can ask again; the confirmation step stays the guard.
+1. the hypothesis alone: when whisper hears every token of it well, it stands (about half of
+   the utterances end here);
+2. otherwise its **slot variants** compete with it: every other colour or kind the grammar
+   offers at its colour or kind word, and, when its object names no colour, the whole object
+   phrase as "the <colour> <kind>" (the grammar decoder drops a colour it cannot match);
+3. and, for a short hypothesis, **other intents**: the short sentences of the dialogue
+   context ("help", "stop", "correct", "never mind") whose first word whisper hears better
+   than the hypothesis's, within safe limits (:data:`ALLOWED_SWITCHES`);
+4. **confidence**: the mean log-probability per token of the final sentence. Speech outside
+   the grammar that PocketSphinx forced onto a command scores low and is marked doubtful.
 
-Whisper runs on the utterance plus a second of silence, not on the 30 s window it was trained
-with: CTranslate2 accepts shorter encoder inputs and that makes the encoder ~20x cheaper, for a
-small loss of accuracy that teacher forcing does not notice.
+Whisper runs on the utterance plus half a second, not on the 30 s window it was trained with:
+CTranslate2 accepts shorter encoder inputs, which makes the encoder ~10x cheaper, and teacher
+forcing does not suffer from it the way free transcription does.
 """
 
 from __future__ import annotations
@@ -60,27 +61,6 @@ def load_whisper(model_dir: str | None, threads: int):
     return WhisperModel(path, device="cpu", compute_type="int8", cpu_threads=threads)
 
 
-@dataclass
-class Forced:
-    """A sentence scored by teacher forcing: its words, the token span of each word, and the
-    log-probability rows (row ``j`` = whisper's distribution for token ``j``)."""
-
-    text: str
-    words: list[str]
-    spans: list[tuple[int, int]]
-    tokens: list[int]
-    rows: np.ndarray  # (len(tokens), vocabulary) log-probabilities
-    logprob: float  # of the whole sentence, its full stop and the end of text
-
-    @property
-    def mean(self) -> float:
-        return self.logprob / max(1, len(self.tokens))
-
-    def word_logprob(self, i: int) -> float:
-        a, b = self.spans[i]
-        return float(sum(self.rows[j, self.tokens[j]] for j in range(a, b)))
-
-
 class WhisperScorer:
     """Scores sentences against audio with whisper (teacher forcing over a short window)."""
 
@@ -111,8 +91,8 @@ class WhisperScorer:
         """Tokens of ``word`` inside a sentence as whisper writes it (first word capitalised)."""
         return self.tokens(" " + (word[:1].upper() + word[1:] if first else word))
 
-    def encode(self, pcm: np.ndarray):
-        """The encoder output for the utterance plus ``extra_s`` of silence."""
+    def encode(self, pcm: np.ndarray) -> tuple:
+        """(encoder output, speech frames) for the utterance plus ``extra_s`` of silence."""
         import ctranslate2
 
         model = self.load()
@@ -120,10 +100,11 @@ class WhisperScorer:
         # a window of whole half seconds: the encoder's cost grows with it (~5 ms a second)
         frames = 50 * math.ceil((len(x) / RATE_HZ + self.extra_s) * 2)
         mel = model.feature_extractor(x, padding=160)
+        speech = min(frames, mel.shape[1])
         mel = np.pad(mel, ((0, 0), (0, max(0, frames - mel.shape[1]))))[:, :frames]
         try:
             return model.model.encode(ctranslate2.StorageView.from_array(
-                np.ascontiguousarray(mel[None], dtype=np.float32)))
+                np.ascontiguousarray(mel[None], dtype=np.float32))), speech
         except Exception as exc:  # noqa: BLE001 - vendor errors become the HAL's
             raise DeviceFault(f"whisper failed to encode: {exc}") from None
 
@@ -133,12 +114,12 @@ class WhisperScorer:
         out = [t for i, w in enumerate(words) for t in self.word_tokens(w, i == 0)]
         return out + self.tokens(".")
 
-    def first_token_row(self, enc) -> np.ndarray:
+    def first_token_row(self, encoded: tuple) -> np.ndarray:
         """log P(first token) over the vocabulary (one decoding step)."""
         model = self.load()
         tok = self._tok
         try:
-            res = model.model.generate(enc, [list(tok.sot_sequence) + [tok.no_timestamps]],
+            res = model.model.generate(encoded[0], [list(tok.sot_sequence) + [tok.no_timestamps]],
                                        beam_size=1, max_length=2, return_logits_vocab=True,
                                        suppress_blank=False, suppress_tokens=[])[0]
         except Exception as exc:  # noqa: BLE001
@@ -147,16 +128,17 @@ class WhisperScorer:
         peak = row.max()
         return row - (peak + np.log(np.exp(row - peak).sum()))
 
-    def score_many(self, enc, texts: list[str]) -> list[tuple[float, int]]:
-        """(log-probability, tokens) of each sentence, by teacher forcing all of them in one
-        batched pass (CTranslate2's ``align``, which returns the forced tokens' probabilities;
-        the end-of-text token is not scored)."""
+    def score_many(self, encoded: tuple,
+                   texts: list[str]) -> list[tuple[float, int, list[float]]]:
+        """(log-probability, tokens, per-token log-probabilities) of each sentence, by teacher
+        forcing all of them in one batched pass (CTranslate2's ``align``, which returns the
+        forced tokens' probabilities; the end-of-text token is not scored)."""
         import ctranslate2
 
         model = self.load()
         tok = self._tok
         seqs = [self.sentence_tokens(t) for t in texts]
-        frames = int(np.asarray(enc).shape[1]) * 2
+        enc, frames = encoded
         if len(texts) > 1:
             enc = ctranslate2.StorageView.from_array(
                 np.ascontiguousarray(np.repeat(np.asarray(enc), len(texts), axis=0)))
@@ -165,50 +147,10 @@ class WhisperScorer:
                                     [frames] * len(texts))
         except Exception as exc:  # noqa: BLE001
             raise DeviceFault(f"whisper failed to score: {exc}") from None
-        return [(float(sum(math.log(max(p, 1e-30)) for p in r.text_token_probs)), len(seq))
-                for r, seq in zip(res, seqs)]
-
-    def force(self, enc, text: str) -> Forced:
-        """Score ``text`` (may be empty: then just the first-token distribution)."""
-        return self.force_many(enc, [text])[0]
-
-    def force_many(self, enc, texts: list[str]) -> list[Forced]:
-        """Score several sentences against one utterance in one batched decoder pass."""
-        import ctranslate2
-
-        model = self.load()
-        tok = self._tok
-        items = []
-        for text in texts:
-            words = text.split()
-            spans, tokens = [], []
-            for i, w in enumerate(words):
-                t = self.word_tokens(w, i == 0)
-                spans.append((len(tokens), len(tokens) + len(t)))
-                tokens += t
-            seq = tokens + (self.tokens(".") if words else []) + [tok.eot]
-            items.append((text, words, spans, tokens, seq))
-        start = list(tok.sot_sequence) + [tok.no_timestamps]
-        longest = max(len(it[4]) for it in items)
-        if len(items) > 1:
-            enc = ctranslate2.StorageView.from_array(
-                np.ascontiguousarray(np.repeat(np.asarray(enc), len(items), axis=0)))
-        try:  # CTranslate2 returns the logits of the forced tokens too; it needs a length
-            # budget of about twice the tokens to return all of them.
-            results = model.model.generate(
-                enc, [start + it[4][:-1] for it in items], beam_size=1,
-                max_length=2 * longest + 2, return_logits_vocab=True, suppress_blank=False,
-                suppress_tokens=[])
-        except Exception as exc:  # noqa: BLE001
-            raise DeviceFault(f"whisper failed to score: {exc}") from None
         out = []
-        for (text, words, spans, tokens, seq), res in zip(items, results):
-            logits = np.asarray(res.logits[0], np.float32)[:len(seq)]
-            peak = logits.max(axis=1, keepdims=True)
-            rows = logits - (peak + np.log(np.exp(logits - peak).sum(axis=1, keepdims=True)))
-            n = min(len(seq), rows.shape[0])
-            logprob = float(sum(rows[j, seq[j]] for j in range(n)))
-            out.append(Forced(text, words, spans, tokens, rows, logprob))
+        for r, seq in zip(res, seqs):
+            lps = [math.log(max(p, 1e-30)) for p in r.text_token_probs]
+            out.append((float(sum(lps)), len(seq), lps))
         return out
 
 
@@ -226,11 +168,13 @@ class Verdict:
     mean: float  # whisper's mean log-probability per token of ``text`` (-inf: not scored)
 
 
-def _object_rewrites(words: list[str], colors: list[str], kinds: list[str]) -> list[str]:
-    """A sentence whose object phrase names no colour ("the bottle", "a cup"), with the
-    phrase replaced by "the <colour> <kind>" for every colour and kind offered (at most 12):
-    the grammar decoder drops a colour it cannot match ("could you pass me the bottle" for
-    "... the purple cup"); one with a colour gets its one-word variants only."""
+def _object_rewrites(words: list[str], colors: list[str], kinds: list[str],
+                     new_colors: list[str], new_kinds: list[str]) -> list[str]:
+    """A sentence whose object phrase names no colour ("the bottle", "a cup"; ``colors`` and
+    ``kinds`` tell the grammar's words), with the phrase replaced by "the <colour> <kind>" for
+    every one of ``new_colors`` and ``new_kinds`` (at most 12): the grammar decoder drops a
+    colour it cannot match ("could you pass me the bottle" for "... the purple cup"); one
+    with a colour gets its one-word variants only."""
     at = next((i for i, w in enumerate(words) if w in kinds), None)
     if at is None:
         return []
@@ -240,8 +184,8 @@ def _object_rewrites(words: list[str], colors: list[str], kinds: list[str]) -> l
     if any(w in colors for w in words[start:at]):
         return []
     out = []
-    for c in colors:
-        for k in kinds:
+    for c in new_colors:
+        for k in new_kinds:
             v = " ".join(words[:start] + ["the", c, k] + words[at + 1:])
             if v != " ".join(words) and v not in out:
                 out.append(v)
@@ -266,31 +210,32 @@ ALLOWED_SWITCHES: dict[str | None, set[str]] = {
 
 
 class Verifier:
-    """PocketSphinx's hypothesis, checked and corrected with whisper's scores.
+    """PocketSphinx's hypothesis, checked and corrected with whisper's scores (log
+    probabilities, in nats; see the module docstring for the steps).
 
-    One encoder pass, then one batched teacher-forcing pass (``align``) over the hypothesis,
-    its one-slot variants (every other colour or kind the grammar offers at that word), and
-    at most ``candidates`` short sentences of other intents ("help", "stop", "correct"...)
-    whose first word whisper hears better than the hypothesis's (by ``gate`` nats, read off
-    one decoding step).
-
-    - a variant replaces the hypothesis when its log-probability is ``slot_margin`` higher;
-    - a short sentence replaces it when ``logprob + word_bonus * tokens`` is
-      ``intent_margin`` higher (``yes_margin`` more to become a yes), only for a hypothesis
-      of at most ``intent_words`` words when it is a request, and only along
-      :data:`ALLOWED_SWITCHES`, and only to a sentence whisper does not doubt;
-    - the answer is doubtful when its mean log-probability per token is under
-      ``doubt_below``.
+    - the hypothesis stands at once when its mean per token is at least ``accept_mean`` and
+      no token is under ``accept_min``;
+    - a slot variant (``rewrite_objects``: object phrases too) replaces it when its
+      ``logprob + word_bonus * tokens`` is ``slot_margin`` higher;
+    - the ``candidates`` short sentences of other intents whose first word beats the
+      hypothesis's intent by ``gate`` are scored; one replaces the hypothesis when it is
+      ``intent_margin`` higher (``yes_margin`` more to become a yes), only for a request of at
+      most ``intent_words`` words, only along :data:`ALLOWED_SWITCHES`, and only when whisper
+      does not doubt it;
+    - the answer is doubtful when its mean per token is under ``doubt_below``.
 
     The defaults were chosen on two development sets of our own (other sentences, voices,
     rates and seeds than the benchmark's); accuracy was flat around them."""
 
-    def __init__(self, scorer: WhisperScorer, slot_margin: float = 1.0, gate: float = 1.0,
-                 intent_margin: float = 3.0, yes_margin: float = 1.0, word_bonus: float = 1.0,
-                 intent_words: int = 3, candidates: int = 3, doubt_below: float = -4.5,
-                 rewrite_objects: bool = True) -> None:
-        self.rewrite_objects = rewrite_objects
+    def __init__(self, scorer: WhisperScorer, accept_mean: float = -2.0,
+                 accept_min: float = -4.0, slot_margin: float = 1.0,
+                 rewrite_objects: bool = True, gate: float = 1.0, intent_margin: float = 3.0,
+                 yes_margin: float = 1.0, word_bonus: float = 1.0, intent_words: int = 3,
+                 candidates: int = 3, doubt_below: float = -4.5) -> None:
         self.scorer = scorer
+        self.accept_mean = accept_mean
+        self.accept_min = accept_min
+        self.rewrite_objects = rewrite_objects
         self.slot_margin = slot_margin
         self.gate = gate
         self.intent_margin = intent_margin
@@ -313,29 +258,43 @@ class Verifier:
         return float(np.logaddexp(row[cap[0]], row[low[0]]))
 
     def verify(self, pcm: np.ndarray, text: str, context: str = "any",
-               colors: Iterable[str] = COLORS, kinds: Iterable[str] = KINDS) -> Verdict:
+               colors: Iterable[str] = COLORS, kinds: Iterable[str] = KINDS,
+               table: tuple[Iterable[str], Iterable[str]] | None = None) -> Verdict:
+        """Check ``text`` (PocketSphinx's valid hypothesis, or "" for none) against the
+        audio. ``colors``/``kinds``: the words the grammar offered; ``table``: the colours
+        and kinds on the table, which object phrases are rewritten with (default: the
+        grammar's)."""
         from behaviors.dialogue.parse import parse
 
         colors, kinds = list(colors), list(kinds)
+        t_colors, t_kinds = (list(table[0]) or colors, list(table[1]) or kinds) if table else (
+            colors, kinds)
         words = text.split()
         heard = parse(text).intent if words else None
-        candidates = [text] if words else []
-        for i, w in enumerate(words):  # one-slot variants
-            pool = colors if w in colors else kinds if w in kinds else []
-            for alt in pool:
-                if alt != w:
-                    candidates.append(" ".join(words[:i] + [alt] + words[i + 1:]))
-        if heard == "request" and self.rewrite_objects:
-            # the whole object phrase, for a colour the decoder dropped ("could you pass me
-            # the bottle" for "... the purple cup")
-            for variant in _object_rewrites(words, colors, kinds):
-                if variant not in candidates:
-                    candidates.append(variant)
+        encoded = self.scorer.encode(pcm)
+        scores: list[tuple[float, int, list[float]]] = []
+        candidates: list[str] = []
+        if words:
+            # 1. whisper hears every word well enough: done in one short pass
+            scores = self.scorer.score_many(encoded, [text])
+            total, n, lps = scores[0]
+            if total / n >= self.accept_mean and min(lps, default=0.0) >= self.accept_min:
+                return Verdict(text, "", total / n)
+            candidates = [text]
+            for i, w in enumerate(words):  # 2a. one-word variants of the colour or kind
+                pool = colors if w in colors else kinds if w in kinds else []
+                candidates += [" ".join(words[:i] + [alt] + words[i + 1:])
+                               for alt in pool if alt != w]
+            if heard == "request" and self.rewrite_objects:
+                # 2b. the object phrase again, for a colour the decoder dropped ("could you
+                # pass me the bottle" for "... the purple cup")
+                candidates += [v for v in _object_rewrites(words, colors, kinds, t_colors, t_kinds)
+                               if v not in candidates]
         n_slots = len(candidates)
-        enc = self.scorer.encode(pcm)
         if heard != "request" or len(words) <= self.intent_words:
-            row = self.scorer.first_token_row(enc)
-            first = {}
+            # 3. short sentences of other intents whose first word whisper hears better
+            row = self.scorer.first_token_row(encoded)
+            first: dict[str, float] = {}
 
             def lp(sentence: str) -> float:
                 w = sentence.split()[0]
@@ -344,35 +303,37 @@ class Verifier:
                 return first[w]
 
             shorts = self.short(context)
-            mine = max([lp(text)] if words else [-math.inf])
-            mine = max([mine] + [lp(s) for s, i in shorts if i == heard])
+            mine = max([lp(text) if words else -math.inf]
+                       + [lp(s) for s, i in shorts if i == heard])
             allowed = ALLOWED_SWITCHES.get(heard, set())
             others = sorted(((lp(s), s) for s, i in shorts
                              if i != heard and i in allowed and lp(s) - mine > self.gate
                              and s not in candidates), key=lambda x: (-x[0], len(x[1])))
             candidates += [s for _, s in others[:self.candidates]]
+        if len(candidates) > len(scores):
+            scores += self.scorer.score_many(encoded, candidates[len(scores):])
         if not candidates:
             return Verdict("", "", -math.inf)
-        scores = self.scorer.score_many(enc, candidates)
+
         def bonus(j: int) -> float:
             return scores[j][0] + self.word_bonus * scores[j][1]
 
-        best, changed = (0, "") if words else (None, "")
-        for j in range(1, n_slots) if words else ():
+        best: int | None = 0 if words else None
+        changed = ""
+        for j in range(1, n_slots):
             if bonus(j) - bonus(0) > self.slot_margin and (best == 0 or bonus(j) > bonus(best)):
                 best, changed = j, "slot"
-
         if len(candidates) > n_slots:
             j = max(range(n_slots, len(candidates)), key=bonus)
             into_yes = parse(candidates[j]).intent == "yes" and heard != "yes"
             need = self.intent_margin + (self.yes_margin if into_yes else 0.0)
-            believed = scores[j][0] / max(1, scores[j][1]) >= self.doubt_below
+            believed = scores[j][0] / scores[j][1] >= self.doubt_below
             if believed and (best is None or bonus(j) - bonus(best) > need):
                 best, changed = j, "intent"
         if best is None:
             return Verdict("", "", -math.inf)
-        total, n = scores[best]
-        return Verdict(candidates[best], changed, total / max(1, n))
+        total, n, _ = scores[best]
+        return Verdict(candidates[best], changed, total / n)
 
     def doubtful(self, verdict: Verdict) -> bool:
         return verdict.mean < self.doubt_below
