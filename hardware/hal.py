@@ -88,26 +88,11 @@ def build_hal(profile: Profile, scene=None, human=None, seed: int = 0) -> HAL:
     """Devices for ``profile`` (not yet connected). ``scene`` and ``human`` place the objects
     and the person in a simulated world; they default to the demo table."""
     devices: dict[str, object] = {}
-    world = None
     cfg = profile.devices
-    if profile.uses_mujoco():
+    world = _world(profile, scene, human, seed)
+    if world is not None:
         from hardware.mujoco import devices as mj
-        from hardware.mujoco.human import HumanConfig
-        from hardware.mujoco.scene import DEMO_SCENE
-        from hardware.mujoco.world import MujocoWorld, WorldConfig
 
-        world = MujocoWorld(
-            WorldConfig(
-                timestep_s=profile.world["timestep_s"],
-                seed=seed,
-                max_tcp_speed_mps=profile.safety.max_tcp_speed_mps,
-                max_contact_force_n=profile.safety.max_contact_force_n,
-                ft_noise_n=cfg["ft_sensor"].get("noise_n", 0.05),
-                depth_noise_m=profile.world["depth_noise_m"],
-            ),
-            scene or DEMO_SCENE,
-            human or HumanConfig(),
-        )
         makers = {
             "arm": lambda c: mj.MujocoArm(world, c["stiffness_n_per_m"],
                                           c["rotational_stiffness_nm_per_rad"]),
@@ -121,16 +106,19 @@ def build_hal(profile: Profile, scene=None, human=None, seed: int = 0) -> HAL:
         for name, maker in makers.items():
             if name in cfg and cfg[name]["backend"] == "mujoco":
                 devices[name] = maker(cfg[name])
+    clock = (lambda: world.time) if world is not None else None  # as HAL.now()
     if cfg["ft_sensor"]["backend"] == "netft":
-        devices["ft_sensor"] = _netft_sensor(cfg["ft_sensor"])
+        devices["ft_sensor"] = _netft_sensor(cfg["ft_sensor"], clock)
     if cfg["arm"]["backend"] == "franka":
         from hardware.franka.factory import franka_devices
 
-        devices.update(franka_devices(cfg, profile.safety, scene, devices.get("ft_sensor")))
+        simulator = world.simulator if world is not None and hasattr(world, "simulator") \
+            else None
+        devices.update(franka_devices(cfg, profile.safety, simulator, devices.get("ft_sensor"),
+                                      clock))
     if "speech_in" in cfg or "speech_out" in cfg:
         from hardware.audio import make_speech_input, make_speech_output
 
-        clock = (lambda: world.time) if world is not None else None
         if "speech_in" in cfg:
             devices["speech_in"] = make_speech_input(cfg["speech_in"], clock=clock)
         if "speech_out" in cfg:
@@ -138,7 +126,36 @@ def build_hal(profile: Profile, scene=None, human=None, seed: int = 0) -> HAL:
     return HAL(profile=profile, world=world, **devices)
 
 
-def _netft_sensor(c: dict) -> ForceTorqueSensor:
+def _world(profile: Profile, scene, human, seed: int):
+    """The simulated world of a profile: our own ``MujocoWorld`` in this process, or, with
+    franky-sim as the arm, the world inside franky-sim's process; ``None`` for real devices.
+    (With a real arm, MuJoCo cameras and person are stand-ins that do not see the arm.)"""
+    if not profile.uses_mujoco():
+        return None
+    from hardware.mujoco.human import HumanConfig
+    from hardware.mujoco.scene import DEMO_SCENE
+    from hardware.mujoco.world import WorldConfig
+
+    cfg = profile.devices
+    config = WorldConfig(
+        timestep_s=profile.world["timestep_s"],
+        seed=seed,
+        max_tcp_speed_mps=profile.safety.max_tcp_speed_mps,
+        max_contact_force_n=profile.safety.max_contact_force_n,
+        ft_noise_n=cfg["ft_sensor"].get("noise_n", 0.05),
+        depth_noise_m=profile.world["depth_noise_m"],
+    )
+    scene, human = scene or DEMO_SCENE, human or HumanConfig()
+    if cfg["arm"].get("simulator") == "franky_sim":
+        from hardware.franka.factory import franky_sim_world
+
+        return franky_sim_world(cfg, config, scene, human)
+    from hardware.mujoco.world import MujocoWorld
+
+    return MujocoWorld(config, scene, human)
+
+
+def _netft_sensor(c: dict, clock=None) -> ForceTorqueSensor:
     """An ATI Net F/T from its profile fields (``calibration_url: auto``: the sensor's own)."""
     from hardware.netft import NetFTSensor
 
@@ -147,4 +164,5 @@ def _netft_sensor(c: dict) -> ForceTorqueSensor:
         url = f"http://{c['address']}/netftapi2.xml"
     return NetFTSensor(c["address"], c["port"], counts_per_force=c["counts_per_force"],
                        counts_per_torque=c["counts_per_torque"], calibration_url=url,
-                       rate_hz=c["rate_hz"], timeout_s=c["timeout_s"], frame=c["frame"])
+                       rate_hz=c["rate_hz"], timeout_s=c["timeout_s"], frame=c["frame"],
+                       clock=clock)

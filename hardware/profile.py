@@ -225,6 +225,11 @@ def load_profile(name_or_path: str) -> Profile:
                 raise ConfigError(f"{origin}: devices.{name}: {problem}")
         devices[name] = value
     uses_mujoco = any(d.get("backend") == "mujoco" for d in devices.values())
+    if uses_mujoco and devices["arm"]["backend"] == "franka":
+        for name in ("gripper", "ft_sensor"):
+            if devices[name]["backend"] == "mujoco":
+                raise ConfigError(f"{origin}: devices.{name}: with the franka arm use the "
+                                  f"franka gripper and a netft sensor, not mujoco")
     if top["world"] is not None and not uses_mujoco:
         raise ConfigError(f"{origin}: world: only used when a device has the mujoco backend")
     profile_world = top["world"] or check({}, WORLD_SCHEMA, "world", origin)

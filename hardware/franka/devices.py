@@ -118,15 +118,18 @@ class _FrankyDevice:
     name = "device"
     port = ROBOT_PORT
 
-    def __init__(self, host: str, simulator: Any = None, timeout_s: float = 0.5) -> None:
+    def __init__(self, host: str, simulator: Any = None, timeout_s: float = 0.5,
+                 clock: Any = None) -> None:
         self.host, self.simulator, self.timeout_s = host, simulator, float(timeout_s)
+        self._clock = clock or time.monotonic  # what readings are stamped with (the HAL's)
         self._handle: Any = None
         self._lock = threading.Lock()  # every franky call
         self._stop = threading.Event()
         self._monitor: threading.Thread | None = None
         self._fault: str | None = None
         self._state: Any = None
-        self._stamp = 0.0
+        self._stamp = 0.0  # time.monotonic() of the newest state: its age
+        self._clock_stamp = 0.0  # the same instant on the HAL's clock
         self._state_time: float | None = None
         self._acquired = False
 
@@ -188,6 +191,7 @@ class _FrankyDevice:
         t = state.time.to_sec()
         if t != self._state_time or self._state is None:
             self._state, self._state_time, self._stamp = state, t, time.monotonic()
+            self._clock_stamp = self._clock()
 
     def _watch(self) -> None:
         errors = _franky_errors()
@@ -292,8 +296,8 @@ class FrankaArm(_FrankyDevice, Arm):
                  max_contact_force_n: float = 60.0, max_joint_torque_nm: float = 40.0,
                  dynamics_factor: float = 1.0, realtime: bool = False, timeout_s: float = 0.5,
                  position_tolerance_m: float = 0.005, orientation_tolerance_rad: float = 0.03,
-                 home_q: tuple[float, ...] = HOME_Q) -> None:
-        super().__init__(host, simulator, timeout_s)
+                 home_q: tuple[float, ...] = HOME_Q, clock: Any = None) -> None:
+        super().__init__(host, simulator, timeout_s, clock)
         if controller not in ("cartesian_impedance", "joint_impedance"):
             raise ValueError(f"unknown controller {controller!r}")
         self.controller = controller
@@ -351,7 +355,7 @@ class FrankaArm(_FrankyDevice, Arm):
 
     def joint_state(self) -> JointState:
         s = self._fresh()
-        return JointState(np.array(s.q), np.array(s.dq), np.array(s.tau_J), self._stamp)
+        return JointState(np.array(s.q), np.array(s.dq), np.array(s.tau_J), self._clock_stamp)
 
     def ee_pose(self) -> np.ndarray:
         return np.array(self._fresh().O_T_EE.matrix, dtype=float)
@@ -389,7 +393,7 @@ class FrankaArm(_FrankyDevice, Arm):
         """libfranka's estimate (``O_F_ext_hat_K``), as the environment pushes on the robot
         (libfranka's sign is the opposite: what the robot applies), base frame."""
         w = -np.array(self._fresh().O_F_ext_hat_K, dtype=float)
-        return Wrench(w[:3], w[3:], "base", self._stamp)
+        return Wrench(w[:3], w[3:], "base", self._clock_stamp)
 
     # ------------------------------------------------------------ motions
 
@@ -580,8 +584,9 @@ class FrankaGripper(_FrankyDevice, Gripper):
     port = GRIPPER_PORT
     max_speed_mps = 0.1
 
-    def __init__(self, host: str, *, simulator: Any = None, timeout_s: float = 0.5) -> None:
-        super().__init__(host, simulator, timeout_s)
+    def __init__(self, host: str, *, simulator: Any = None, timeout_s: float = 0.5,
+                 clock: Any = None) -> None:
+        super().__init__(host, simulator, timeout_s, clock)
         self._op: tuple[str, Any] | None = None  # ("move" | "grasp", BoolFuture)
 
     def _open(self) -> Any:

@@ -1,8 +1,9 @@
 """Devices of a profile's ``franka`` backends; ``build_hal`` calls ``franka_devices``.
 
 With ``simulator: franky_sim`` the arm's host gets its own franky-sim process, started by the
-first device that connects and stopped when the last one lets go; a Net F/T on that same host
-is served by the simulator too (its wrist force/torque sensor behind the RDT emulator).
+first device that connects and stopped when the last one lets go. It drives the arm of the
+profile's simulated world (table, objects, person, cameras); a Net F/T on that same host is
+served from that world's wrist force/torque sensor behind the RDT emulator.
 """
 
 from __future__ import annotations
@@ -11,8 +12,11 @@ from typing import Any
 from urllib.parse import urlsplit
 
 from hardware.franka.devices import FrankaArm, FrankaGripper
-from hardware.franka.sim import FrankySim, FrankySimConfig, SimFT
+from hardware.franka.sim import FrankySim, FrankySimConfig, SimFT, SimWorld
 from hardware.interfaces import Device, ForceTorqueSensor, Wrench
+from hardware.mujoco.human import HumanConfig
+from hardware.mujoco.scene import SceneSpec
+from hardware.mujoco.world import WorldConfig
 
 
 class SimServedSensor(ForceTorqueSensor):
@@ -55,6 +59,9 @@ class SimServedSensor(ForceTorqueSensor):
     def tare(self) -> None:
         self.sensor.tare()
 
+    def history(self, since_s: float):
+        return self.sensor.history(since_s)
+
     def read(self) -> dict:
         return self.sensor.read()
 
@@ -65,31 +72,33 @@ class SimServedSensor(ForceTorqueSensor):
         return getattr(sensor, name)
 
 
-def franka_devices(cfg: dict[str, dict], safety: Any, scene: Any = None,
-                   ft_sensor: ForceTorqueSensor | None = None) -> dict[str, Device]:
-    """The arm and gripper of a profile (``cfg`` = profile.devices), and ``ft_sensor``
-    wrapped when the simulator serves it."""
+def franky_sim_world(cfg: dict[str, dict], world: WorldConfig, scene: SceneSpec,
+                     human: HumanConfig) -> SimWorld:
+    """franky-sim on the arm's host, driving the arm of a world with ``scene`` and ``human``;
+    a Net F/T on that same host is served from the world's wrist sensor."""
+    arm_cfg, ft_cfg = cfg["arm"], cfg["ft_sensor"]
+    ft = None
+    if ft_cfg["backend"] == "netft" and ft_cfg["address"] == arm_cfg["host"]:
+        url = ft_cfg.get("calibration_url")
+        http_port = urlsplit(url).port if url and url != "auto" else None
+        ft = SimFT(port=ft_cfg["port"], http_port=http_port or (80 if url == "auto" else None),
+                   rate_hz=ft_cfg["rate_hz"] or 500.0,
+                   counts_per_force=ft_cfg["counts_per_force"] or 1_000_000.0,
+                   counts_per_torque=ft_cfg["counts_per_torque"] or 1_000_000.0)
+    return SimWorld(FrankySim(FrankySimConfig(arm_cfg["host"], world=world, scene=scene,
+                                              human=human, ft=ft)))
+
+
+def franka_devices(cfg: dict[str, dict], safety: Any, simulator: FrankySim | None = None,
+                   ft_sensor: ForceTorqueSensor | None = None,
+                   clock: Any = None) -> dict[str, Device]:
+    """The arm and gripper of a profile (``cfg`` = profile.devices), stamping readings with
+    ``clock`` (the HAL's), and ``ft_sensor`` wrapped when ``simulator`` serves it."""
     out: dict[str, Device] = {}
     arm_cfg = cfg["arm"]
-    sim = None
-    if arm_cfg["simulator"] == "franky_sim":
-        ft = None
-        ft_cfg = cfg["ft_sensor"]
-        if ft_cfg["backend"] == "netft" and ft_cfg["address"] == arm_cfg["host"]:
-            url = ft_cfg.get("calibration_url")
-            http_port = urlsplit(url).port if url and url != "auto" else None
-            ft = SimFT(port=ft_cfg["port"], http_port=http_port or (80 if url == "auto" else None),
-                       rate_hz=ft_cfg["rate_hz"] or 500.0,
-                       counts_per_force=ft_cfg["counts_per_force"] or 1_000_000.0,
-                       counts_per_torque=ft_cfg["counts_per_torque"] or 1_000_000.0)
-        if scene is None:
-            from hardware.mujoco.scene import DEMO_SCENE
-
-            scene = DEMO_SCENE
-        objects = tuple((o.kind, o.color, o.x, o.y, o.yaw) for o in scene.objects)
-        sim = FrankySim(FrankySimConfig(arm_cfg["host"], objects=objects, ft=ft))
-        if ft is not None and ft_sensor is not None:
-            out["ft_sensor"] = SimServedSensor(ft_sensor, sim)
+    sim = simulator
+    if sim is not None and sim.config.ft is not None and ft_sensor is not None:
+        out["ft_sensor"] = SimServedSensor(ft_sensor, sim)
     out["arm"] = FrankaArm(
         arm_cfg["host"], simulator=sim, controller=arm_cfg["controller"],
         stiffness_n_per_m=arm_cfg["stiffness_n_per_m"],
@@ -98,9 +107,9 @@ def franka_devices(cfg: dict[str, dict], safety: Any, scene: Any = None,
         max_contact_force_n=safety.max_contact_force_n,
         max_joint_torque_nm=arm_cfg["max_joint_torque_nm"],
         dynamics_factor=arm_cfg["dynamics_factor"], realtime=arm_cfg["realtime"],
-        timeout_s=arm_cfg["timeout_s"])
+        timeout_s=arm_cfg["timeout_s"], clock=clock)
     g = cfg.get("gripper", {})
     if g.get("backend") == "franka":
         out["gripper"] = FrankaGripper(g["host"] or arm_cfg["host"], simulator=sim,
-                                       timeout_s=g["timeout_s"])
+                                       timeout_s=g["timeout_s"], clock=clock)
     return out

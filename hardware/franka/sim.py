@@ -1,31 +1,41 @@
-"""``FrankySim``: franky-sim (the libfranka-protocol simulator, MuJoCo backend) in a child
-process, shared by the devices it serves and stopped when the last of them lets go.
+"""``FrankySim``: franky-sim (the libfranka-protocol simulator) in a child process, driving the
+FR3 and hand of our own MuJoCo world there, with its table, objects, person, cameras and wrist
+F/T; ``SimWorld`` is that world seen from here (cameras, person, ground truth, clock).
 
 libfranka always talks to port 1337 (robot) and 1338 (hand), so each simulated robot needs a
 loopback address of its own (127.x.y.z); the wrist F/T is served on that address too, by the
-Net F/T emulator, fed by a MuJoCo force/torque sensor at the hand.
+Net F/T emulator, fed by the world's force/torque sensor at the flange.
 """
 
 from __future__ import annotations
 
+import base64
 import contextlib
 import json
+import mmap
 import os
+import pickle
 import select
 import signal
+import socket
+import struct
 import subprocess
 import sys
 import tempfile
 import threading
 import time
+import dataclasses
 from dataclasses import dataclass, field
+from multiprocessing.connection import Connection
 from pathlib import Path
-from typing import IO
+from typing import IO, Any
 
-from hardware.interfaces import ConnectionFailed
+from hardware.interfaces import ConnectionFailed, DeviceFault
+from hardware.mujoco.human import HumanConfig
+from hardware.mujoco.scene import SceneSpec
+from hardware.mujoco.world import WorldConfig
 
 REPO = Path(__file__).resolve().parents[2]
-HOME_Q = (0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398)  # as the MuJoCo backend
 
 
 @dataclass(frozen=True)
@@ -42,12 +52,12 @@ class SimFT:
 @dataclass(frozen=True)
 class FrankySimConfig:
     host: str  # a loopback address, 127.x.y.z
-    objects: tuple[tuple[str, str, float, float, float], ...] = ()  # kind, colour, x, y, yaw
-    table: bool = True
-    initial_q: tuple[float, ...] = HOME_Q
-    hand_width_m: float = 0.08
+    world: WorldConfig = field(default_factory=WorldConfig)
+    scene: SceneSpec = field(default_factory=SceneSpec)
+    human: HumanConfig = field(default_factory=HumanConfig)
     ft: SimFT | None = field(default_factory=SimFT)
-    realtime: float = 1.0
+    # wall seconds per simulated second; below 1 runs faster than real time when the CPU can
+    wall_per_sim_s: float = 1.0
     startup_timeout_s: float = 30.0
 
 
@@ -63,6 +73,13 @@ class FrankySim:
         self._lock = threading.Lock()
         self.ready: dict = {}
         self._stderr: IO[str] | None = None
+        self._link: Connection | None = None
+        self._link_lock = threading.Lock()
+        # the child writes its sim time here after every step: a clock read without a round trip
+        self._clock_file = tempfile.TemporaryFile()  # noqa: SIM115 - lives with the handle
+        self._clock_file.write(b"\0" * 8)
+        self._clock_file.flush()
+        self._clock = mmap.mmap(self._clock_file.fileno(), 8)
 
     @property
     def host(self) -> str:
@@ -96,6 +113,35 @@ class FrankySim:
             self._users = 0
             self._stop_locked()
 
+    @property
+    def sim_time(self) -> float:
+        """Seconds of simulated time (the world's, which the robot's control loop steps)."""
+        return struct.unpack_from("<d", self._clock)[0]
+
+    def call(self, *request: Any, timeout_s: float) -> Any:
+        """Ask the simulated world (answered between two physics steps); ``DeviceFault`` when
+        the simulator is gone or gives no answer within ``timeout_s``."""
+        if not self._link_lock.acquire(timeout=timeout_s):
+            raise DeviceFault(f"franky-sim on {self.host}: busy for {timeout_s:g} s")
+        try:
+            link = self._link
+            if link is None or not self.running:
+                raise DeviceFault(f"franky-sim on {self.host} is not running")
+            try:
+                link.send(request)
+                if not link.poll(timeout_s):
+                    raise DeviceFault(f"franky-sim on {self.host}: no answer within "
+                                      f"{timeout_s:g} s")
+                status, result = link.recv()
+            except (EOFError, OSError) as exc:
+                raise DeviceFault(f"franky-sim on {self.host} stopped answering: {exc}") \
+                    from None
+        finally:
+            self._link_lock.release()
+        if status != "ok":
+            raise DeviceFault(f"franky-sim on {self.host}: {result}")
+        return result
+
     # ------------------------------------------------------------ fault injection (tests)
 
     def pause(self) -> None:
@@ -111,10 +157,13 @@ class FrankySim:
 
     def _start_locked(self) -> None:
         c = self.config
+        struct.pack_into("<d", self._clock, 0, 0.0)
+        world = dataclasses.replace(c.world, external_arm=True)
+        ours, theirs = socket.socketpair()
         payload = {
-            "host": c.host, "initial_q": list(c.initial_q),
-            "hand_width": c.hand_width_m, "table": c.table,
-            "objects": [list(o) for o in c.objects], "realtime": c.realtime,
+            "host": c.host, "realtime": c.wall_per_sim_s, "link_fd": theirs.fileno(),
+            "clock_fd": self._clock_file.fileno(),
+            "world": base64.b64encode(pickle.dumps((world, c.scene, c.human))).decode(),
             "ft": None if c.ft is None else {
                 "port": c.ft.port, "http_port": c.ft.http_port, "rate_hz": c.ft.rate_hz,
                 "counts_per_force": c.ft.counts_per_force,
@@ -127,9 +176,14 @@ class FrankySim:
             self._proc = subprocess.Popen(
                 [sys.executable, "-m", "hardware.franka.sim_server", json.dumps(payload)],
                 stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=self._stderr,
-                cwd=str(REPO), env=env, text=True)
+                cwd=str(REPO), env=env, text=True,
+                pass_fds=(theirs.fileno(), self._clock_file.fileno()))
         except OSError as exc:
+            ours.close()
             raise ConnectionFailed(f"franky-sim: cannot start: {exc}") from None
+        finally:
+            theirs.close()
+        self._link = Connection(ours.detach())
         deadline = time.monotonic() + c.startup_timeout_s
         line = ""
         assert self._proc.stdout is not None
@@ -171,6 +225,9 @@ class FrankySim:
 
     def _stop_locked(self) -> None:
         proc, self._proc = self._proc, None
+        link, self._link = self._link, None
+        if link is not None:
+            link.close()
         if proc is not None and proc.poll() is None:
             try:
                 os.kill(proc.pid, signal.SIGCONT)  # a paused child cannot handle SIGTERM
@@ -212,3 +269,94 @@ def free_loopback_host(seed: int | None = None) -> str:
             for s in socks:
                 s.close()
     raise ConnectionFailed("no free loopback address for franky-sim")
+
+
+class SimWorld:
+    """The MuJoCo world inside a ``FrankySim``, with the calls the MuJoCo camera and person
+    drivers, the scripted runner and the console make of a ``MujocoWorld``. It runs on the
+    robot's clock: franky-sim paces itself, so ``advance`` waits for sim time to pass."""
+
+    def __init__(self, simulator: FrankySim) -> None:
+        self.simulator = simulator
+        self.config = simulator.config.world
+        self.scene, self.human_config = simulator.config.scene, simulator.config.human
+        self.faults: dict[str, str] = {}
+        self._acquired = False
+        self._fovy: dict[str, float] = {}
+
+    def _call(self, *request: Any, timeout_s: float | None = None) -> Any:
+        if not self._acquired:  # the first device to connect starts the simulator
+            self.simulator.acquire()
+            self._acquired = True
+        return self.simulator.call(*request, timeout_s=timeout_s or self.config.access_timeout_s)
+
+    @contextlib.contextmanager
+    def access(self, device: str):
+        fault = self.faults.get(device)
+        if fault == "silent":
+            time.sleep(self.config.access_timeout_s)
+            raise DeviceFault(f"{device}: no answer within {self.config.access_timeout_s:.1f} s")
+        if fault:
+            raise DeviceFault(f"{device}: {fault}")
+        try:
+            yield
+        except DeviceFault as exc:
+            raise DeviceFault(f"{device}: {exc}") from None
+
+    def inject_fault(self, device: str, mode: str = "silent") -> None:
+        self.faults[device] = mode
+
+    def clear_faults(self) -> None:
+        self.faults.clear()
+
+    def close(self) -> None:
+        if self._acquired:
+            self._acquired = False
+            self.simulator.release()
+
+    @property
+    def time(self) -> float:
+        return self.simulator.sim_time
+
+    def advance(self, seconds: float) -> None:
+        """Wait until ``seconds`` of sim time have passed; ``DeviceFault`` when the clock
+        stands still for ``access_timeout_s`` (the simulator stopped or froze)."""
+        sim = self.simulator
+        if not sim.running:
+            raise DeviceFault(f"franky-sim on {sim.host} is not running")
+        end = sim.sim_time + seconds
+        last, moved = sim.sim_time, time.monotonic()
+        while (now := sim.sim_time) < end:
+            if now != last:
+                last, moved = now, time.monotonic()
+            elif time.monotonic() - moved > self.config.access_timeout_s:
+                raise DeviceFault(f"franky-sim on {sim.host}: sim time stands still at "
+                                  f"{now:.3f} s (no step for {self.config.access_timeout_s:g} s)")
+            time.sleep(0.0005)
+
+    # lockstep pacing has no meaning here: franky-sim keeps its own pace
+    def start_realtime(self, rate: float = 1.0) -> None:
+        pass
+
+    def stop_realtime(self) -> None:
+        pass
+
+    def capture(self, camera: str, width: int, height: int):
+        return self._call("capture", camera, width, height)
+
+    def camera_pose_cv(self, camera: str):
+        return self._call("camera_pose_cv", camera)
+
+    def camera_fovy_deg(self, camera: str) -> float:
+        if camera not in self._fovy:
+            self._fovy[camera] = float(self._call("camera_fovy_deg", camera))
+        return self._fovy[camera]
+
+    def human_snapshot(self):
+        return self._call("human")
+
+    def walk_human_to(self, xy: tuple[float, float]) -> None:
+        self._call("walk_human_to", tuple(xy))
+
+    def object_truth(self) -> list[dict]:
+        return self._call("object_truth")

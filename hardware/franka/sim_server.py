@@ -1,6 +1,15 @@
-"""Child process: franky-sim's MuJoCo simulator of one FR3 and hand, answering libfranka's
-protocol on ``<host>:1337`` (robot) and ``<host>:1338`` (hand), with our table and objects
-added to its scene and the wrist F/T served as an ATI Net F/T (RDT emulator) on the same host.
+"""Child process: franky-sim's libfranka-protocol server driving the FR3 and hand of our own
+MuJoCo world (table, objects, person, cameras, wrist F/T), so the arm, the camera images and
+the person share one scene and one clock.
+
+franky-sim answers libfranka on ``<host>:1337`` (robot) and ``<host>:1338`` (hand); its robot
+model writes joint torques and finger forces, our world steps the physics, the person and the
+F/T ring. The wrist F/T is served as an ATI Net F/T (RDT emulator) on the same host. The
+parent reads the cameras, the person and the objects' ground truth, and waits for sim time,
+over the socket it passes as file descriptor ``link_fd``; requests are answered between two
+physics steps, so every answer describes one instant of the simulation. The sim time is
+written after every step to the 8 bytes of file ``clock_fd`` (a little-endian double), which
+the parent maps to read the clock without a round trip.
 
 Started by ``hardware.franka.sim.FrankySim``: ``python -m hardware.franka.sim_server CONFIG``
 with CONFIG a JSON object. Prints one line ``READY {...}`` once every port is bound, then runs
@@ -9,16 +18,17 @@ until SIGTERM or until its stdin closes (the parent is gone).
 
 from __future__ import annotations
 
+import base64
 import json
+import mmap
+import pickle
 import signal
+import struct
 import sys
 import threading
-import xml.etree.ElementTree as ET
+from multiprocessing.connection import Connection
 
 import numpy as np
-
-TABLE_XML = ('<geom name="table" type="box" size="0.45 0.65 0.02" pos="0.55 0 -0.02" '
-             'rgba="0.55 0.53 0.50 1" friction="0.8 0.01 0.0005"/>')
 
 
 def _die_with_parent(on_exit) -> None:
@@ -36,102 +46,189 @@ def _die_with_parent(on_exit) -> None:
     threading.Thread(target=watch, name="parent-watch", daemon=True).start()
 
 
-def build_scene(sim, config: dict):
-    """Add the robot, table, objects and the wrist F/T sensor to franky-sim's MJCF."""
-    from hardware.mujoco.objects import object_body_xml
+def make_simulator(world):
+    """franky-sim's simulator and robot classes over ``world`` (a ``MujocoWorld`` built with
+    ``external_arm``)."""
+    from franky_sim.base_simulator import BaseSimulator
+    from franky_sim.mujoco_simulator import FrankaMujocoRobot
 
-    robot = sim.add_robot(initial_q=tuple(config["initial_q"]),
-                          initial_hand_width=float(config["hand_width"]))
-    world = sim.worldbody
-    if config.get("table", True):
-        world.append(ET.fromstring(TABLE_XML))
-        contact = sim.scene.find("contact")
-        ET.SubElement(contact, "exclude", body1="robot0_fr3_link0", body2="world")
-        ET.SubElement(contact, "exclude", body1="robot0_fr3_link1", body2="world")
-    for i, (kind, color, x, y, yaw) in enumerate(config.get("objects", [])):
-        world.append(ET.fromstring(object_body_xml(f"obj{i}", kind, color, x, y, yaw)))
-    hand = world.find(".//body[@name='robot0_hand']")
-    ET.SubElement(hand, "site", name="robot0_ft_site", pos="0 0 0", size="0.01", group="4")
-    for body in world.iter("body"):  # the pads grip as in our own MuJoCo world
-        if body.get("name") in ("robot0_left_finger", "robot0_right_finger"):
-            for geom in body.iter("geom"):
-                if geom.get("class", "").startswith("fingertip_pad"):
-                    geom.set("friction", "1.5 0.02 0.001")
-                    geom.set("condim", "6")
-    sensor = ET.SubElement(sim.scene, "sensor")
-    ET.SubElement(sensor, "force", name="ft_force", site="robot0_ft_site")
-    ET.SubElement(sensor, "torque", name="ft_torque", site="robot0_ft_site")
-    option = sim.scene.find("option")
-    if option is not None:
-        option.set("cone", "elliptic")
-        option.set("impratio", "10")
-    return robot
+    model, data = world.model, world.data
+
+    class WorldRobot(FrankaMujocoRobot):
+        """The arm of our world. franky-sim's robot model drives its joints; the hand is our
+        world's gripper model (a grasp closes until the fingers stall on the object, then
+        squeezes with the commanded force, as the Franka Hand does; franky-sim's own hand
+        only servoes to the commanded width). The external wrench estimate is filled in as
+        the MuJoCo backend measures it: contact forces on the robot from anything but the
+        object between its fingers (franky-sim itself reports zero)."""
+
+        grasp_next = False  # set by the gripper server's start_grasp (see main)
+
+        def set_hand_goal(self, width: float, max_velocity: float, max_force: float) -> None:
+            speed = min(float(max_velocity), 0.1)
+            if self.grasp_next:
+                self.grasp_next = False
+                world.gripper_grasp(float(width), speed, float(max_force))
+            else:
+                world.gripper_move(float(width), speed)
+
+        def _get_hand_width(self) -> float:
+            return world.gripper_width()
+
+        def _pre_step(self) -> None:
+            pass  # the world's gripper model runs in its own step
+
+        @property
+        def state(self):
+            # libfranka reports the wrench the robot applies: the opposite of the environment's
+            wrench = (*(-world.external_force), 0.0, 0.0, 0.0)
+            return super().state.replace(O_F_ext_hat_K=tuple(float(x) for x in wrench))
+
+    class WorldSimulator(BaseSimulator):
+        def __init__(self) -> None:
+            super().__init__()
+            q = tuple(float(x) for x in data.qpos[world.arm_qadr])
+            width = float(np.sum(data.qpos[world.finger_qadr]))
+            self.robot = WorldRobot(initial_q=q, initial_hand_width=width)
+
+        def _start(self) -> None:
+            self.robot._attach_to_scene(model, data, "")
+
+        def _get_robots(self):
+            return [self.robot]
+
+        def _step(self) -> None:
+            world.step()
+
+    return WorldSimulator()
+
+
+class Link:
+    """Answers the parent's requests between physics steps (see ``hardware.franka.sim``)."""
+
+    def __init__(self, conn: Connection, world) -> None:
+        self.conn, self.world = conn, world
+        self.closed = False
+
+    def after_step(self, _sim=None) -> None:
+        if self.closed:
+            return
+        try:
+            while self.conn.poll():
+                self._handle(self.conn.recv())
+        except (EOFError, OSError):
+            self.closed = True
+
+    def _send(self, reply) -> None:
+        try:
+            self.conn.send(reply)
+        except (OSError, ValueError):
+            self.closed = True
+
+    def _handle(self, request: tuple) -> None:
+        w, (op, *args) = self.world, request
+        try:
+            if op == "capture":
+                result = w.capture(*args)
+            elif op == "camera_fovy_deg":
+                result = w.camera_fovy_deg(*args)
+            elif op == "camera_pose_cv":
+                result = w.camera_pose_cv(*args)
+            elif op == "human":
+                result = w.human_snapshot()
+            elif op == "walk_human_to":
+                result = w.walk_human_to(tuple(args[0]))
+            elif op == "object_truth":
+                result = w.object_truth()
+            else:
+                raise ValueError(f"unknown request {op!r}")
+        except Exception as exc:  # noqa: BLE001 - the parent gets the reason, the sim runs on
+            self._send(("error", f"{type(exc).__name__}: {exc}"))
+            return
+        self._send(("ok", result))
 
 
 def main() -> None:
-    config = json.loads(sys.argv[1])
-    import franky_sim
-    from franky_sim.mujoco_simulator import MujocoSimulator
+    import os
 
+    config = json.loads(sys.argv[1])
+    os.environ.setdefault("MUJOCO_GL", "egl")
+    import franky_sim
+
+    from hardware.mujoco.world import MujocoWorld
     from hardware.netft.emulator import RDTEmulator
+
+    world_config, scene, human = pickle.loads(base64.b64decode(config["world"]))
+    world = MujocoWorld(world_config, scene, human)
+    sim = make_simulator(world)
+    sim.init()
+    server = franky_sim.SimulationServer(sim, hostname_candidates=[config["host"]])
+    try:
+        server.init()
+    except OSError as exc:
+        print(f"FAILED cannot bind {config['host']}:1337/1338: {exc}", flush=True)
+        sys.exit(3)
+
+    gripper_server = server.robot_servers[0].gripper_server
+    start_grasp = gripper_server.start_grasp
+
+    def grasp(*args, **kwargs):
+        sim.robot.grasp_next = True
+        start_grasp(*args, **kwargs)
+
+    gripper_server.start_grasp = grasp
 
     wrench = np.zeros(6)
     lock = threading.Lock()
+
+    def after_step(_sim) -> None:
+        with lock:
+            wrench[:] = world.data.sensordata[:6]  # force then torque (checked by the world)
+
+    sim.register_post_step_callback(after_step)
+    clock = mmap.mmap(int(config["clock_fd"]), 8)
+
+    def publish_time(_sim) -> None:
+        struct.pack_into("<d", clock, 0, world.data.time)
+
+    publish_time(sim)
+    sim.register_post_step_callback(publish_time)
+    link = Link(Connection(int(config["link_fd"])), world)
+    sim.register_post_step_callback(link.after_step)
+    ft = config.get("ft")
     emulator = None
-    with MujocoSimulator() as sim:
-        build_scene(sim, config)
-        server = franky_sim.SimulationServer(sim, hostname_candidates=[config["host"]])
-        try:
-            server.init()
-        except OSError as exc:
-            print(f"FAILED cannot bind {config['host']}:1337/1338: {exc}", flush=True)
-            sys.exit(3)
-        model, data = sim.model, sim.data
-        import mujoco
-
-        f_adr = model.sensor_adr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR, "ft_force")]
-        t_adr = model.sensor_adr[mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_SENSOR,
-                                                   "ft_torque")]
-
-        def after_step(_sim) -> None:
+    ready = {"host": server.robot_servers[0].hostname}
+    if ft:
+        def source() -> list[float]:
             with lock:
-                wrench[:3] = data.sensordata[f_adr:f_adr + 3]
-                wrench[3:] = data.sensordata[t_adr:t_adr + 3]
+                return wrench.tolist()
 
-        sim.register_post_step_callback(after_step)
-        ft = config.get("ft")
-        ready = {"host": server.robot_servers[0].hostname}
-        if ft:
-            def source() -> list[float]:
-                with lock:
-                    return wrench.tolist()
-
-            emulator = RDTEmulator(source, config["host"], ft["port"], rate_hz=ft["rate_hz"],
-                                   counts_per_force=ft["counts_per_force"],
-                                   counts_per_torque=ft["counts_per_torque"],
-                                   http_port=ft.get("http_port"))
-            try:
-                emulator.start()
-            except OSError as exc:
-                print(f"FAILED cannot bind the F/T emulator on {config['host']}: {exc}",
-                      flush=True)
-                server.cleanup()
-                sys.exit(3)
-            ready.update(ft_port=emulator.port, ft_url=emulator.http_url)
-
-        def on_term(*_args) -> None:
-            server.running = False
-
-        signal.signal(signal.SIGTERM, on_term)
-        signal.signal(signal.SIGINT, on_term)
-        _die_with_parent(on_term)
-        print("READY " + json.dumps(ready), flush=True)
+        emulator = RDTEmulator(source, config["host"], ft["port"], rate_hz=ft["rate_hz"],
+                               counts_per_force=ft["counts_per_force"],
+                               counts_per_torque=ft["counts_per_torque"],
+                               http_port=ft.get("http_port"))
         try:
-            server.run_forever(realtime=float(config.get("realtime", 1.0)))
-        finally:
-            if emulator is not None:
-                emulator.stop()
+            emulator.start()
+        except OSError as exc:
+            print(f"FAILED cannot bind the F/T emulator on {config['host']}: {exc}", flush=True)
             server.cleanup()
+            sys.exit(3)
+        ready.update(ft_port=emulator.port, ft_url=emulator.http_url)
+
+    def on_term(*_args) -> None:
+        server.running = False
+
+    signal.signal(signal.SIGTERM, on_term)
+    signal.signal(signal.SIGINT, on_term)
+    _die_with_parent(on_term)
+    print("READY " + json.dumps(ready), flush=True)
+    try:
+        server.run_forever(realtime=float(config.get("realtime", 1.0)))
+    finally:
+        if emulator is not None:
+            emulator.stop()
+        server.cleanup()
+        world.close()
 
 
 if __name__ == "__main__":

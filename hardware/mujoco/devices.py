@@ -229,9 +229,8 @@ class MujocoCamera(_MujocoDevice, Camera):
 
     def capture(self) -> RGBDFrame:
         with self._access():
-            rgb, depth = self.world.render(self.camera_name, self.width, self.height)
-            return RGBDFrame(rgb, depth, self.intrinsics(),
-                             self.world.camera_pose_cv(self.camera_name), self.world.time)
+            rgb, depth, pose, t = self.world.capture(self.camera_name, self.width, self.height)
+        return RGBDFrame(rgb, depth, self.intrinsics(), pose, t)
 
     def read(self) -> dict:
         frame = self.capture()
@@ -248,8 +247,7 @@ class MujocoHumanSensor(_MujocoDevice, HumanSensor):
 
     def human_state(self) -> HumanState:
         with self._access():
-            h = self.world.human
-            return HumanState(h.body.copy(), h.hand.copy(), h.hand_closed, self.world.time)
+            return HumanState(*self.world.human_snapshot())
 
     def read(self) -> dict:
         s = self.human_state()

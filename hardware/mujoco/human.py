@@ -3,7 +3,7 @@ the robot presents: after ``reach_delay_s`` the hand reaches for it, closes and 
 to ``pull_force_n`` (or never closes, when ``takes_object`` is false).
 
 The person only looks at what a person could see (the object's position and whether it is
-held still in the air within reach); it never reads the robot's internal state.
+held still, up in the air, within reach); it never reads the robot's internal state.
 """
 
 from __future__ import annotations
@@ -68,7 +68,7 @@ class SimulatedHuman:
 
     def update(self, t: float, dt: float, objects: list[tuple[np.ndarray, np.ndarray, bool]]
                ) -> None:
-        """Advance by ``dt``. ``objects``: (position, linear velocity, lifted off the table)."""
+        """Advance by ``dt``. ``objects``: (position, linear velocity, held up to be taken)."""
         if self.walk_target is not None:
             step = self.walk_target - self.body
             dist = np.linalg.norm(step)
@@ -85,6 +85,10 @@ class SimulatedHuman:
             elif t - self._seen_at >= self.config.reach_delay_s:
                 self.phase = Phase.REACHING
         elif self.phase == Phase.REACHING:
+            if not self._presented(objects[self.target_object]):
+                # the robot moves it on: it was not being offered yet
+                self.phase, self._still_since = Phase.IDLE, None
+                return
             pos = objects[self.target_object][0]
             grip_point = pos + 0.02 * self.facing_from(pos)
             if self._move_hand(grip_point, dt, HAND_SPEED_MPS):

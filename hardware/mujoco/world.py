@@ -48,6 +48,9 @@ GRIPPER_MAX_WIDTH_M = 0.08
 GRIPPER_MAX_FORCE_N = 70.0
 JOINT_SPEED_RAD_S = 2.0
 MOTION_TIMEOUT_MARGIN_S = 3.0
+# An object's middle this high above the table is held up to be taken (a hand-over happens
+# at about 0.3 m); lifted only to be weighed after a grasp (0.1 m), it is not offered yet.
+HELD_UP_M = 0.2
 
 
 @dataclass(frozen=True)
@@ -60,6 +63,9 @@ class WorldConfig:
     depth_noise_m: float = 0.0005
     gains: ControlGains = field(default_factory=ControlGains)
     access_timeout_s: float = 1.0
+    # The arm's joint torques come from outside (franky-sim's robot model writes them to
+    # qfrc_applied); our arm controller then only settles the start pose.
+    external_arm: bool = False
 
 
 @dataclass
@@ -145,8 +151,10 @@ class MujocoWorld:
             self.steps = 0
             self.ft_ring = np.zeros((FT_HISTORY, 7))  # sim time, then the noise-free wrench
             self.grip_applied: np.ndarray | None = None
+            self.external_arm = False
             for _ in range(100):  # settle under control so the first readings are steady
                 self._step()
+            self.external_arm = self.config.external_arm
 
     @property
     def hold_pose(self) -> np.ndarray:
@@ -251,9 +259,12 @@ class MujocoWorld:
 
     def _step(self) -> None:
         d, dt = self.data, self.config.timestep_s
-        self._read_robot()
         self._check_contacts()
-        d.ctrl[:7] = self._arm_torque(dt)
+        if self.external_arm:
+            d.ctrl[:7] = 0.0
+        else:
+            self._read_robot()
+            d.ctrl[:7] = self._arm_torque(dt)
         d.ctrl[self.hand_act] = self._gripper_force(dt)
         if self.steps % 10 == 0:
             self._update_human(10 * dt)
@@ -338,6 +349,11 @@ class MujocoWorld:
     def set_safety_speed(self, v: float) -> None:
         """A speed cap from the safety layer; 0 pauses the running motion where it is."""
         self.safety_speed = max(0.0, v)
+
+    def step(self) -> None:
+        """One physics step, for a caller that owns the stepping (franky-sim's server loop)."""
+        with self.lock:
+            self._step()
 
     def _check_contacts(self) -> None:
         """Contact force on the robot from anything but an object between the fingers."""
@@ -433,7 +449,7 @@ class MujocoWorld:
         for b in self.object_bodies:  # the person looks at (and grips) the object's middle
             pos = d.xipos[b].copy()
             vel = d.cvel[b][3:].copy()
-            out.append((pos, vel, bool(pos[2] > 0.12)))
+            out.append((pos, vel, bool(pos[2] > HELD_UP_M)))
         return out
 
     def _update_human(self, dt: float) -> None:
@@ -460,6 +476,11 @@ class MujocoWorld:
     def walk_human_to(self, xy: tuple[float, float]) -> None:
         with self.lock:
             self.human.walk_to(xy)
+
+    def human_snapshot(self) -> tuple[np.ndarray, np.ndarray, bool, float]:
+        """Body and hand positions, whether the hand is closed, and the sim time."""
+        h = self.human
+        return h.body.copy(), h.hand.copy(), h.hand_closed, self.time
 
     # ------------------------------------------------------------ cameras
 
@@ -489,6 +510,12 @@ class MujocoWorld:
                                                                           dtype=np.float32)
         depth[(depth > 5.0) | ~np.isfinite(depth)] = 0.0  # nothing within range: a hole
         return np.ascontiguousarray(rgb), depth
+
+    def capture(self, camera: str, width: int, height: int
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+        """RGB, depth, the camera's pose (OpenCV convention) and the sim time of one frame."""
+        rgb, depth = self.render(camera, width, height)
+        return rgb, depth, self.camera_pose_cv(camera), self.time
 
     def camera_pose_cv(self, camera: str) -> np.ndarray:
         """Camera pose in the OpenCV optical convention (z forward, y down)."""

@@ -22,6 +22,7 @@ import urllib.error
 import urllib.parse
 import urllib.request
 from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -68,7 +69,8 @@ class NetFTStats:
 
 @dataclass(frozen=True)
 class _Sample:
-    stamp_s: float
+    stamp_s: float  # time.monotonic() at reception: ages and timeouts
+    clock_s: float  # the same instant on the HAL's clock: what readings are stamped with
     status: int
     counts: np.ndarray  # 6 int counts
 
@@ -97,7 +99,8 @@ class NetFTSensor(ForceTorqueSensor):
                  counts_per_force: float | None = None, counts_per_torque: float | None = None,
                  calibration_url: str | None = None, rate_hz: float | None = None,
                  timeout_s: float = 0.5, frame: str = "ft_sensor",
-                 name: str = "ft_sensor", history: int = 512) -> None:
+                 name: str = "ft_sensor", history: int = 512,
+                 clock: Callable[[], float] | None = None) -> None:
         if calibration_url is None and (counts_per_force is None or counts_per_torque is None):
             raise ValueError("give counts_per_force and counts_per_torque, or calibration_url")
         if not timeout_s > 0:
@@ -107,6 +110,7 @@ class NetFTSensor(ForceTorqueSensor):
         self.rate_hz = rate_hz
         self.timeout_s = float(timeout_s)
         self.frame, self.name = frame, name
+        self._clock = clock  # None: readings are stamped with time.monotonic()
         self._given = (counts_per_force, counts_per_torque)
         self.calibration: Calibration | None = None
         self._scale = np.ones(6)
@@ -319,7 +323,9 @@ class NetFTSensor(ForceTorqueSensor):
                         self._missing = {s for s in self._missing
                                          if 0 < seq_delta(seq, s) <= MISSING_WINDOW}
             self._last_seq = seq
-            sample = _Sample(stamp_s, record.status, np.asarray(record.counts, dtype=float))
+            clock_s = self._clock() if self._clock is not None else stamp_s
+            sample = _Sample(stamp_s, clock_s, record.status,
+                             np.asarray(record.counts, dtype=float))
             self._newest = sample
             self._history.append(sample)
             self._received += 1
@@ -347,7 +353,17 @@ class NetFTSensor(ForceTorqueSensor):
     def wrench(self) -> Wrench:
         sample = self._check()
         values = sample.counts * self._scale - self._bias
-        return Wrench(values[:3].copy(), values[3:].copy(), self.frame, sample.stamp_s)
+        return Wrench(values[:3].copy(), values[3:].copy(), self.frame, sample.clock_s)
+
+    def history(self, since_s: float) -> tuple[np.ndarray, np.ndarray]:
+        self._check()
+        with self._cond:
+            samples = [s for s in self._history if s.clock_s > since_s and not s.status]
+        if not samples:
+            return np.zeros(0), np.zeros((0, 3))
+        counts = np.array([s.counts for s in samples])
+        forces = counts[:, :3] * self._scale[:3] - self._bias[:3]
+        return np.array([s.clock_s for s in samples]), forces
 
     def tare(self) -> None:
         """Average about 50 ms of fresh records (bounded by ``timeout_s``) as the new zero."""
