@@ -1,10 +1,14 @@
-# The FR3 and hand through franky against franky-sim (the libfranka-protocol simulator, MuJoCo
-# backend) with our table and objects in its scene; the wrist F/T is read through the Net F/T
-# driver from the RDT emulator that franky-sim's process feeds with its wrist force/torque
-# sensor. franky-sim answers on its own loopback address (libfranka always uses ports 1337/1338).
+# The FR3 and hand through franky against franky-sim (the libfranka-protocol simulator), which
+# runs in a process of its own and drives the arm of our MuJoCo world there: table, objects,
+# cameras, person and wrist F/T share one scene and one clock (the robot's sim time). The wrist
+# F/T is read through the Net F/T driver from the RDT emulator that process feeds with the
+# world's force/torque sensor. franky-sim answers on its own loopback address (libfranka always
+# uses ports 1337/1338). The camera and person devices are the MuJoCo ones, reading that world.
 #
-# Not yet in franky-sim's scene: the camera images and the person. They come from our own
-# MuJoCo world here (same table and objects, but it does not see the franky-sim arm move).
+# What differs from the sim profile is what the FR3 does differently, not the tree: libfranka's
+# controllers move the arm (franky-sim's joint servo, which ignores the Cartesian impedance
+# asked for below), and franky-sim paces itself in real time, so a run is repeatable in its
+# outcome but not tick for tick.
 name: franka_sim
 description: FR3 and hand via franky against franky-sim, wrist F/T via Net F/T (RDT emulator)
 world:

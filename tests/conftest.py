@@ -1,4 +1,6 @@
-"""Shared fixtures: HALs built from the real profiles, stepped in lockstep sim time."""
+"""Shared fixtures: HALs built from the real profiles. Their clock is sim time: stepped in
+lockstep on the MuJoCo backend; on franka_sim, franky-sim paces itself and ``hal.advance``
+waits for its clock."""
 
 from __future__ import annotations
 
@@ -40,14 +42,6 @@ def franka_sim_profile(directory: Path) -> str:
     return str(path)
 
 
-def realtime(hal) -> None:
-    """franky-sim paces itself: the HAL's time is the robot's own clock (simulated time, which
-    falls behind wall time on a loaded machine) and advancing it waits for that clock; the
-    MuJoCo world of the profile's camera and person is not the arm's world."""
-    hal.now = hal.arm.robot_time
-    hal.advance = hal.arm.wait_robot_time
-
-
 @pytest.fixture
 def make_hal(tmp_path):
     """Build and connect a HAL for a backend; everything is disconnected afterwards."""
@@ -65,8 +59,6 @@ def make_hal(tmp_path):
                         human=human or HumanConfig(), seed=seed)
         made.append(hal)
         hal.connect()
-        if backend == "franka":
-            realtime(hal)
         return hal
 
     yield make

@@ -22,13 +22,9 @@ from hardware.mujoco.scene import ObjectPlacement
 BACKENDS = ["mujoco", "franka"]
 # what franky-sim does not simulate, so the franka backend cannot be held to it here
 FRANKA_SIM_LACKS = {
-    "camera": "the camera images come from the profile's own MuJoCo world, not franky-sim's "
-              "scene",
-    "person": "franky-sim's scene has no person",
-    "contact": "franky-sim simulates neither libfranka's collision reflex nor the external "
-               "wrench estimate (O_F_ext_hat_K is always zero)",
-    "lockstep": "franky-sim runs on the wall clock, so runs are not repeatable step for step",
-    "world": "the test reads the MuJoCo world's internals",
+    "contact": "franky-sim does not simulate libfranka's collision reflex, which is what ends "
+               "such a motion on a real FR3",
+    "lockstep": "franky-sim paces itself in real time, so runs are not repeatable step for step",
 }
 
 
@@ -200,7 +196,6 @@ def test_ft_sensor_reads_the_held_objects_weight(make_hal, backend):
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_camera_depth_matches_the_table_within_5_mm(make_hal, backend):
-    lacks(backend, "camera")
     hal = make_hal(backend, objects=[BOX])
     frame = hal.camera.capture()
     k = frame.intrinsics
@@ -255,8 +250,6 @@ def test_bad_commands_are_rejected(make_hal, backend):
 @pytest.mark.parametrize("device", ["arm", "gripper", "ft_sensor", "camera", "human"])
 def test_a_device_that_stops_answering_raises_device_fault_in_bounded_time(make_hal, backend,
                                                                             device):
-    if device in ("camera", "human"):
-        lacks(backend, "camera" if device == "camera" else "person")
     hal = make_hal(backend)
     dev = hal.devices()[device]
     reads = {"arm": lambda: dev.joint_state(), "gripper": lambda: dev.width(),
@@ -308,7 +301,6 @@ def test_same_seed_same_run(make_hal, backend):
 def test_person_takes_a_presented_object_and_pulls(make_hal, backend):
     from hardware.mujoco.human import HumanConfig
 
-    lacks(backend, "person")
     hal = make_hal(backend, objects=[BOX],
                    human=HumanConfig((0.35, 0.75), True, 12.0, 0.5))
     yaw = grasp_box(hal)
@@ -332,7 +324,6 @@ def test_person_takes_a_presented_object_and_pulls(make_hal, backend):
 def test_person_who_never_takes_it_never_closes_the_hand(make_hal, backend):
     from hardware.mujoco.human import HumanConfig
 
-    lacks(backend, "person")
     hal = make_hal(backend, objects=[BOX], human=HumanConfig((0.35, 0.75), False, 12.0, 0.3))
     yaw = grasp_box(hal)
     assert move(hal, top_down(0.45, 0.35, 0.25, yaw), 0.3).status == MotionStatus.REACHED
@@ -345,7 +336,6 @@ def test_person_who_never_takes_it_never_closes_the_hand(make_hal, backend):
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_person_walks_when_told(make_hal, backend):
-    lacks(backend, "person")
     hal = make_hal(backend)
     hal.world.walk_human_to((0.40, 0.45))
     hal.advance(1.0)

@@ -9,7 +9,7 @@ import subprocess
 import sys
 
 import pytest
-from conftest import SHARED
+from conftest import SHARED, franka_sim_profile
 
 from app.record import read_record
 from app.scenario import load_scenario
@@ -27,10 +27,15 @@ def handover(*args: str, cwd=None) -> subprocess.CompletedProcess:
                           timeout=600, cwd=cwd)
 
 
+@pytest.mark.parametrize("profile", ["sim", "franka_sim"])
 @pytest.mark.parametrize("path", SCENARIOS, ids=lambda p: p.stem)
-def test_acceptance_scenario_outcome(path, tmp_path):
+def test_acceptance_scenario_outcome(path, profile, tmp_path):
+    """The same tree on both arm backends: only the profile changes (franka_sim on a loopback
+    address of its own, so that runs never meet on libfranka's fixed ports)."""
     scenario = load_scenario(path)
-    summary = run_scenario(scenario, load_profile("sim"), record_dir=tmp_path)
+    if profile == "franka_sim":
+        profile = franka_sim_profile(tmp_path)
+    summary = run_scenario(scenario, load_profile(profile), record_dir=tmp_path)
     assert summary["outcome"] == scenario.expect_outcome, summary.get("reason")
     assert summary["passed"]
     if scenario.expect_object:

@@ -75,6 +75,7 @@ class FrankySim:
         self._stderr: IO[str] | None = None
         self._link: Connection | None = None
         self._link_lock = threading.Lock()
+        self._request_id = 0
         # the child writes its sim time here after every step: a clock read without a round trip
         self._clock_file = tempfile.TemporaryFile()  # noqa: SIM115 - lives with the handle
         self._clock_file.write(b"\0" * 8)
@@ -127,12 +128,18 @@ class FrankySim:
             link = self._link
             if link is None or not self.running:
                 raise DeviceFault(f"franky-sim on {self.host} is not running")
+            self._request_id += 1
+            rid = self._request_id
+            deadline = time.monotonic() + timeout_s
             try:
-                link.send(request)
-                if not link.poll(timeout_s):
-                    raise DeviceFault(f"franky-sim on {self.host}: no answer within "
-                                      f"{timeout_s:g} s")
-                status, result = link.recv()
+                link.send((rid, *request))
+                while True:  # answers to requests that timed out earlier arrive late: skip them
+                    if not link.poll(max(0.0, deadline - time.monotonic())):
+                        raise DeviceFault(f"franky-sim on {self.host}: no answer within "
+                                          f"{timeout_s:g} s")
+                    answer_id, status, result = link.recv()
+                    if answer_id == rid:
+                        break
             except (EOFError, OSError) as exc:
                 raise DeviceFault(f"franky-sim on {self.host} stopped answering: {exc}") \
                     from None

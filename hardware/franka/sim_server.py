@@ -119,14 +119,14 @@ class Link:
         except (EOFError, OSError):
             self.closed = True
 
-    def _send(self, reply) -> None:
+    def _send(self, *reply) -> None:
         try:
             self.conn.send(reply)
         except (OSError, ValueError):
             self.closed = True
 
     def _handle(self, request: tuple) -> None:
-        w, (op, *args) = self.world, request
+        w, (rid, op, *args) = self.world, request
         try:
             if op == "capture":
                 result = w.capture(*args)
@@ -143,9 +143,9 @@ class Link:
             else:
                 raise ValueError(f"unknown request {op!r}")
         except Exception as exc:  # noqa: BLE001 - the parent gets the reason, the sim runs on
-            self._send(("error", f"{type(exc).__name__}: {exc}"))
+            self._send(rid, "error", f"{type(exc).__name__}: {exc}")
             return
-        self._send(("ok", result))
+        self._send(rid, "ok", result)
 
 
 def main() -> None:
