@@ -191,7 +191,7 @@ def test_ft_sensor_reads_the_held_objects_weight(make_hal, backend):
     if backend == "mujoco":
         assert wrench.stamp_s == pytest.approx(hal.now())
     else:  # a streamed sensor stamps on arrival: its newest sample is a few periods old
-        assert 0 <= time.monotonic() - wrench.stamp_s < 0.1
+        assert 0 <= hal.now() - wrench.stamp_s < 0.1
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
@@ -351,3 +351,25 @@ def test_realtime_pacing_keeps_sim_time_near_wall_time(make_hal):
     world.stop_realtime()
     ratio = (world.time - t_sim) / (time.monotonic() - t_wall)
     assert 0.6 < ratio < 1.1
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_every_reading_is_stamped_on_the_hal_clock(make_hal, backend):
+    """What a behaviour compares with ``hal.now()`` (F/T history, frame and state stamps) is on
+    that clock, whichever process or driver produced it."""
+    hal = make_hal(backend)
+    hal.advance(0.3)
+    now = hal.now()
+    stamps = {"arm": hal.arm.joint_state().stamp_s,
+              "external wrench": hal.arm.external_wrench().stamp_s,
+              "ft_sensor": hal.ft_sensor.wrench().stamp_s,
+              "camera": hal.camera.capture().stamp_s,
+              "human": hal.human.human_state().stamp_s}
+    late = hal.now()
+    for name, stamp in stamps.items():
+        assert now - 0.1 <= stamp <= late + 0.01, name
+    times, forces = hal.ft_sensor.history(now - 0.1)
+    assert len(times) >= 20 and forces.shape == (len(times), 3)  # >= 200 Hz, on this clock
+    # non-decreasing: franky-sim's clock stands still while it renders a camera frame, and the
+    # Net F/T emulator streams on meanwhile
+    assert np.all(np.diff(times) >= 0) and now - 0.1 < times[0] and times[-1] <= late + 0.01
