@@ -287,7 +287,6 @@ class SimWorld:
         self.simulator = simulator
         self.config = simulator.config.world
         self.scene, self.human_config = simulator.config.scene, simulator.config.human
-        self.faults: dict[str, str] = {}
         self._acquired = False
         self._fovy: dict[str, float] = {}
 
@@ -299,22 +298,12 @@ class SimWorld:
 
     @contextlib.contextmanager
     def access(self, device: str):
-        fault = self.faults.get(device)
-        if fault == "silent":
-            time.sleep(self.config.access_timeout_s)
-            raise DeviceFault(f"{device}: no answer within {self.config.access_timeout_s:.1f} s")
-        if fault:
-            raise DeviceFault(f"{device}: {fault}")
+        """One device call; the simulator's faults are named after the device. (To make it
+        stop answering, freeze the simulator: ``FrankySim.pause``.)"""
         try:
             yield
         except DeviceFault as exc:
             raise DeviceFault(f"{device}: {exc}") from None
-
-    def inject_fault(self, device: str, mode: str = "silent") -> None:
-        self.faults[device] = mode
-
-    def clear_faults(self) -> None:
-        self.faults.clear()
 
     def close(self) -> None:
         if self._acquired:
