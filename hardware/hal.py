@@ -112,8 +112,7 @@ def build_hal(profile: Profile, scene=None, human=None, seed: int = 0) -> HAL:
     if cfg["arm"]["backend"] == "franka":
         from hardware.franka.factory import franka_devices
 
-        simulator = world.simulator if world is not None and hasattr(world, "simulator") \
-            else None
+        simulator = getattr(world, "simulator", None)  # a SimWorld: franky-sim serves the arm
         devices.update(franka_devices(cfg, profile.safety, simulator, devices.get("ft_sensor"),
                                       clock))
     if "speech_in" in cfg or "speech_out" in cfg:

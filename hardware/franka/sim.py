@@ -286,7 +286,6 @@ class SimWorld:
     def __init__(self, simulator: FrankySim) -> None:
         self.simulator = simulator
         self.config = simulator.config.world
-        self.scene, self.human_config = simulator.config.scene, simulator.config.human
         self._acquired = False
         self._fovy: dict[str, float] = {}
 
