@@ -1,10 +1,17 @@
 # Set-up and the two jobs of the README's quick start. `make demo` and `make test` each do
-# the whole set-up first, so either works on a fresh machine.
+# the whole set-up first, so either works on a fresh machine. Everything Python goes into a
+# project virtual environment (.venv): Debian's own python3 refuses a system-wide pip install
+# (PEP 668). `make PYTHON=python3.13 VENV=.venv313 test` runs the suite on another interpreter.
 PYTHON ?= python3
-APT_PACKAGES = libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0 libespeak-ng1 espeak-ng
+VENV ?= .venv
+BIN = $(VENV)/bin
+# Mesa EGL: offscreen rendering; espeak-ng: speech; libportaudio2: the microphone backend;
+# pulseaudio and the ALSA pulse plugin: the null-sink audio server the microphone test uses.
+APT_PACKAGES = python3-venv python3-pip libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0 \
+	libespeak-ng1 espeak-ng libportaudio2 pulseaudio pulseaudio-utils libasound2-plugins
 export MUJOCO_GL ?= egl
 
-.PHONY: system-packages install demo test bench
+.PHONY: system-packages install demo test bench shell
 
 system-packages:
 	@missing=$$(for p in $(APT_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || echo $$p; done); \
@@ -15,14 +22,22 @@ system-packages:
 		echo "missing Debian packages; run: sudo apt-get install -y $$missing"; exit 1; \
 	fi
 
-install: system-packages
-	$(PYTHON) -m pip install -q --disable-pip-version-check -e '.[test]'
+$(BIN)/python: | system-packages
+	$(PYTHON) -m venv $(VENV)
+
+install: system-packages $(BIN)/python
+	$(BIN)/python -m pip install -q --disable-pip-version-check -e '.[test]'
 
 demo: install
-	handover run --profile sim --scenario scenarios/delivered_red_cup.yaml
+	$(BIN)/handover run --profile sim --scenario scenarios/delivered_red_cup.yaml
 
 test: install
-	$(PYTHON) -m pytest
+	$(BIN)/python -m pytest
 
 bench: install
-	handover bench --json
+	$(BIN)/handover bench --json
+
+# A shell with the project's environment: `handover` and `pytest` on PATH.
+shell: install
+	@echo "handover is $(BIN)/handover; type exit to leave"; \
+	PATH="$(abspath $(BIN)):$$PATH" VIRTUAL_ENV="$(abspath $(VENV))" $${SHELL:-bash} -i

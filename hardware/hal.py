@@ -7,6 +7,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from hardware.config import ConfigError
 from hardware.interfaces import (
     Arm,
     Camera,
@@ -86,7 +87,10 @@ class HAL:
 
 def build_hal(profile: Profile, scene=None, human=None, seed: int = 0) -> HAL:
     """Devices for ``profile`` (not yet connected). ``scene`` and ``human`` place the objects
-    and the person in a simulated world; they default to the demo table."""
+    and the person in a simulated world; they default to the demo table. A template profile
+    (one with ``<placeholders>`` left) is refused here, before any device is made."""
+    if profile.is_template:
+        raise ConfigError(profile.template_problem())
     devices: dict[str, object] = {}
     cfg = profile.devices
     world = _world(profile, scene, human, seed)

@@ -26,7 +26,15 @@ def _mujoco_camera(default_name: str, w: int, h: int) -> dict:
 # ---- ATI Net F/T over RDT (hardware/netft/) --------------------------------------------
 
 
+def is_placeholder(value: Any) -> bool:
+    """A template's ``<what to put here>``: a profile holding one is a template, refused
+    before anything connects (see ``Profile.template_problem``)."""
+    return isinstance(value, str) and value.startswith("<") and value.endswith(">")
+
+
 def _host(value: Any) -> str:
+    if is_placeholder(value):
+        return value
     if not isinstance(value, str) or not value.strip() or any(c.isspace() for c in value):
         raise ValueError(f"expected an IP address or host name, got {value!r}")
     return value
@@ -155,9 +163,21 @@ class Profile:
     world: dict[str, Any]
     devices: dict[str, dict[str, Any]]
     safety: SafetyLimits
+    # (field, what it asks for) of every ``<placeholder>`` left in the file
+    placeholders: tuple[tuple[str, str], ...] = ()
 
     def uses_mujoco(self) -> bool:
         return any(d.get("backend") == "mujoco" for d in self.devices.values())
+
+    @property
+    def is_template(self) -> bool:
+        return bool(self.placeholders)
+
+    def template_problem(self) -> str:
+        """Why a template cannot connect, and what to do about it."""
+        fields = ", ".join(f"{where} to {what}" for where, what in self.placeholders)
+        return (f"{self.path} is a template: copy it (e.g. to profiles/my_lab.yaml) "
+                f"and set {fields}")
 
 
 def _device(name: str):
@@ -243,7 +263,11 @@ def load_profile(name_or_path: str) -> Profile:
     safety = SafetyLimits(s["max_tcp_speed_mps"], s["reduced_tcp_speed_mps"],
                           s["max_contact_force_n"], zones["intimate"], zones["personal"],
                           zones["social"])
-    return Profile(top["name"], path, top["description"], profile_world, devices, safety)
+    placeholders = tuple((f"devices.{name}.{key}", value[1:-1].strip())
+                         for name, fields in devices.items() for key, value in fields.items()
+                         if is_placeholder(value))
+    return Profile(top["name"], path, top["description"], profile_world, devices, safety,
+                   placeholders)
 
 
 def list_profiles() -> list[Path]:

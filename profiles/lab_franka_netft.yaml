@@ -1,6 +1,8 @@
 # Lab template: a real FR3 with Franka Hand (FCI enabled in Desk) and an ATI Net F/T at the
-# wrist, by address. Copy it, set the addresses, then `handover hw check --profile <file>`.
-# With no devices on the network the check fails in a few seconds, naming each device and why.
+# wrist, by address. It is a template: `hw check`, `run` and the console refuse it until the
+# <placeholders> are filled in. Copy it (e.g. to profiles/my_lab.yaml), set devices.arm.host
+# and devices.ft_sensor.address, then `handover hw check --profile my_lab`. With no devices
+# on the network the check fails in a few seconds, naming each device and why.
 #
 # Before a run: the FR3's FCI address is the one set in Desk (Settings -> Network); the host
 # needs a realtime kernel for `realtime: true`. The Net F/T's RDT output rate is set on its web
@@ -19,7 +21,7 @@ world:
 devices:
   arm:
     backend: franka
-    host: 172.16.0.2                  # the FR3's FCI address
+    host: <your FR3's FCI address>    # as set in Desk, e.g. 172.16.0.2
     controller: cartesian_impedance
     stiffness_n_per_m: 1500
     rotational_stiffness_nm_per_rad: 100
@@ -30,7 +32,7 @@ devices:
   gripper: {backend: franka, timeout_s: 0.5}
   ft_sensor:
     backend: netft
-    address: 192.168.1.1              # the Net F/T's factory address
+    address: <your Net F/T's address> # its factory address is 192.168.1.1
     port: 49152
     calibration_url: auto             # http://<address>/netftapi2.xml
     rate_hz: 500

@@ -10,6 +10,12 @@ from pathlib import Path
 import pytest
 
 os.environ.setdefault("MUJOCO_GL", "egl")
+# Tests talk to twins on loopback and never to a lab: our drivers refuse other addresses and
+# an audit hook refuses any other connection of this process (children inherit the mode).
+os.environ["HANDOVER_LOOPBACK_ONLY"] = "1"
+from hardware import netguard  # noqa: E402
+
+netguard.install_guard()
 
 REPO = Path(__file__).resolve().parents[1]
 # ../shared beside the checkout when it is there; otherwise the copies kept in the repo
@@ -38,6 +44,23 @@ def franka_sim_profile(directory: Path) -> str:
     text = (PROFILES_DIR / "franka_sim.yaml").read_text()
     data = yaml.safe_load(text.replace("127.42.0.1", free_loopback_host()))
     path = directory / "franka_sim_test.yaml"
+    path.write_text(yaml.safe_dump(data))
+    return str(path)
+
+
+def lab_profile_on_loopback(directory: Path) -> str:
+    """The lab template filled in with loopback addresses where nothing listens: a lab
+    whose devices are all absent, without a packet leaving the machine."""
+    import yaml
+
+    from hardware.franka.sim import free_loopback_host
+    from hardware.profile import PROFILES_DIR
+
+    data = yaml.safe_load((PROFILES_DIR / "lab_franka_netft.yaml").read_text())
+    data["devices"]["arm"]["host"] = free_loopback_host()
+    data["devices"]["ft_sensor"]["address"] = free_loopback_host()
+    del data["devices"]["speech_in"]  # the microphone has tests of its own
+    path = directory / "lab_on_loopback.yaml"
     path.write_text(yaml.safe_dump(data))
     return str(path)
 

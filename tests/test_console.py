@@ -20,6 +20,7 @@ from pathlib import Path
 
 import py_trees
 import pytest
+from conftest import lab_profile_on_loopback
 
 from app.console.app import HandoverConsole
 from app.console.driver import default_session_factory
@@ -250,10 +251,13 @@ async def test_switch_to_an_unreachable_profile_keeps_the_console(tmp_path):
         options = app.screen.query_one("#pick-list")
         ids = [options.get_option_at_index(i).id for i in range(options.option_count)]
         assert {"sim", "lab_franka_netft"} <= set(ids)
-        options.highlighted = ids.index("lab_franka_netft")
-        await pilot.press("enter")
+        template = options.get_option_at_index(ids.index("lab_franka_netft"))
+        assert template.disabled and "template: " in str(template.prompt)  # not connectable
+        await pilot.press("escape")
+        # the lab profile filled in with loopback addresses where nothing listens
+        app.switch_profile(lab_profile_on_loopback(tmp_path))
         await wait_for(pilot, lambda: any("could not switch to lab_franka_netft" in n.text
-                                          for n in app.notices), what="the failure")
+                                          for n in app.notices), 30, what="the failure")
         failure = next(n for n in app.notices if n.text.startswith("profile lab_franka_netft:"))
         assert failure.severity == "error"
         assert re.search(r"\b(arm|gripper|ft_sensor|speech_in)\b", failure.text), failure.text

@@ -11,7 +11,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import franka_sim_profile
+import yaml
+from conftest import REPO, franka_sim_profile, lab_profile_on_loopback
 
 from hardware.config import ConfigError
 from hardware.franka.devices import FrankaArm
@@ -65,21 +66,49 @@ def test_a_peer_that_accepts_but_never_answers_fails_within_the_timeout():
         mute.close()
 
 
-def test_lab_template_fails_quickly_naming_each_absent_device():
+def test_lab_profile_fails_quickly_naming_each_absent_device(tmp_path):
+    profile = lab_profile_on_loopback(tmp_path)
+    data = yaml.safe_load(Path(profile).read_text())
+    arm_host, netft = data["devices"]["arm"]["host"], data["devices"]["ft_sensor"]["address"]
     t0 = time.monotonic()
-    result = subprocess.run([sys.executable, "-m", "app", "hw", "check", "--profile",
-                             "lab_franka_netft", "--json"], capture_output=True, text=True,
-                            timeout=120, check=False)
+    result = subprocess.run([sys.executable, "-m", "app", "hw", "check", "--profile", profile,
+                             "--json"], capture_output=True, text=True, timeout=120, check=False)
     assert result.returncode == 1, result.stderr
     report = json.loads(result.stdout.strip().splitlines()[-1])
     devices = report["devices"]
     assert not report["ok"]
-    for name, address in (("arm", "172.16.0.2"), ("gripper", "172.16.0.2"),
-                          ("ft_sensor", "192.168.1.1")):
+    for name, address in (("arm", arm_host), ("gripper", arm_host), ("ft_sensor", netft)):
         assert not devices[name]["ok"] and address in devices[name]["error"], devices[name]
         assert devices[name]["error"].startswith(name)
     assert time.monotonic() - t0 < 30
-    assert not sim_processes("172.16.0.2")
+    assert not sim_processes(arm_host)
+
+
+def test_the_lab_template_is_refused_until_filled_in(tmp_path):
+    for argv in (["hw", "check", "--profile", "lab_franka_netft"],
+                 ["run", "--profile", "lab_franka_netft", "--scenario",
+                  "scenarios/delivered_red_cup.yaml", "--record-dir", str(tmp_path)]):
+        result = subprocess.run([sys.executable, "-m", "app", *argv], capture_output=True,
+                                text=True, timeout=60, check=False, cwd=REPO)
+        assert result.returncode == 2, result.stdout + result.stderr
+        lines = result.stderr.strip().splitlines()
+        assert len(lines) == 1 and "Traceback" not in result.stderr, result.stderr
+        assert "lab_franka_netft.yaml is a template: copy it" in lines[0]
+        assert "set devices.arm.host to your FR3's FCI address" in lines[0]
+        assert "devices.ft_sensor.address to your Net F/T's address" in lines[0]
+
+
+def test_profiles_lists_the_lab_template_as_a_template():
+    result = subprocess.run([sys.executable, "-m", "app", "profiles", "--json"],
+                            capture_output=True, text=True, timeout=60, check=True)
+    rows = {r["profile"]: r for r in map(json.loads, result.stdout.splitlines())}
+    lab = rows["lab_franka_netft"]
+    assert lab["valid"] and lab["template"]
+    assert lab["to_fill_in"] == ["devices.arm.host", "devices.ft_sensor.address"]
+    assert not rows["sim"]["template"] and not rows["franka_sim"]["template"]
+    text = subprocess.run([sys.executable, "-m", "app", "profiles"], capture_output=True,
+                          text=True, timeout=60, check=True).stdout
+    assert any(line.startswith("template lab_franka_netft:") for line in text.splitlines())
 
 
 def test_franka_sim_profile_hw_check_reads_arm_hand_and_netft(tmp_path):

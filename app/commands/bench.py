@@ -4,9 +4,11 @@ from __future__ import annotations
 
 import importlib
 import json
+import os
 
 from app.errors import BadInput
 from bench import BENCHES
+from hardware import netguard
 
 
 def register(sub) -> None:
@@ -21,6 +23,8 @@ def run(args) -> int:
     unknown = [n for n in names if n not in BENCHES]
     if unknown:
         raise BadInput(f"unknown benchmark {unknown[0]!r} (known: {', '.join(BENCHES)})")
+    os.environ[netguard.ENV] = "1"  # benches talk to loopback twins, never to a lab
+    netguard.install_guard()
     all_met = True
     for name in names:
         result = importlib.import_module(BENCHES[name]).run().as_dict()

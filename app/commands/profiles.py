@@ -9,7 +9,7 @@ from hardware.profile import DEFAULT_PROFILE, list_profiles, load_profile
 
 
 def register(sub) -> None:
-    p = sub.add_parser("profiles", help="list hardware profiles and whether each validates")
+    p = sub.add_parser("profiles", help="list hardware profiles: valid, invalid or a template to fill in")
     p.add_argument("--json", action="store_true", help="one JSON object per profile")
     p.set_defaults(func=run)
 
@@ -18,15 +18,21 @@ def run(args) -> int:
     for path in list_profiles():
         try:
             profile = load_profile(str(path))
-            row = {"profile": path.stem, "valid": True, "description": profile.description,
+            row = {"profile": path.stem, "valid": True, "template": profile.is_template,
+                   "description": profile.description,
                    "devices": {k: v["backend"] for k, v in profile.devices.items()}}
+            if profile.is_template:
+                row["to_fill_in"] = [where for where, _ in profile.placeholders]
         except ConfigError as exc:
             row = {"profile": path.stem, "valid": False, "error": str(exc)}
         if args.json:
             print(json.dumps(row))
         else:
-            mark = "ok     " if row["valid"] else "INVALID"
+            mark = ("INVALID " if not row["valid"] else
+                    "template" if row["template"] else "ok      ")
             default = " (default)" if path.stem == DEFAULT_PROFILE else ""
             detail = row.get("description") or row.get("error")
+            if row.get("template"):
+                detail += f" (copy it and set {', '.join(row['to_fill_in'])})"
             print(f"{mark} {path.stem}{default}: {detail}")
     return 0

@@ -242,7 +242,11 @@ class HandoverConsole(App):
         for path in list_profiles():
             try:
                 p = load_profile(str(path))
-                choices.append(Choice(path.stem, path.stem, p.description))
+                if p.is_template:
+                    choices.append(Choice(path.stem, path.stem, f"template: {p.template_problem()}",
+                                          enabled=False))
+                else:
+                    choices.append(Choice(path.stem, path.stem, p.description))
             except (ConfigError, ValueError) as exc:
                 choices.append(Choice(path.stem, path.stem, f"invalid: {exc}", enabled=False))
         current = self.info.profile if self.info else None

@@ -35,6 +35,7 @@ from hardware.interfaces import (
     MotionStatus,
     Wrench,
 )
+from hardware.netguard import refuse_unless_loopback
 
 ROBOT_PORT, GRIPPER_PORT = 1337, 1338
 # FR3 joint limits (rad), from Franka's datasheet
@@ -143,6 +144,7 @@ class _FrankyDevice:
     def connect(self) -> None:
         if self._handle is not None:
             return
+        refuse_unless_loopback(self.host, self.name)
         self._fault = None
         if self.simulator is not None and not self._acquired:
             self.simulator.acquire()

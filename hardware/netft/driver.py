@@ -34,6 +34,7 @@ from hardware.interfaces import (
     ForceTorqueSensor,
     Wrench,
 )
+from hardware.netguard import refuse_unless_loopback
 from hardware.netft.protocol import (
     CMD_START_REALTIME,
     CMD_STOP,
@@ -147,6 +148,9 @@ class NetFTSensor(ForceTorqueSensor):
     def connect(self) -> None:
         if self._connected:
             return
+        refuse_unless_loopback(self.address, self.name)
+        if self.calibration_url is not None:
+            refuse_unless_loopback(urllib.parse.urlsplit(self.calibration_url).hostname or "", self.name)
         self._reset_counters()
         self.calibration = self._calibrate()
         self._scale = np.array([1.0 / self.calibration.counts_per_force] * 3
