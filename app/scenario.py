@@ -1,4 +1,4 @@
-"""Scenario files (../shared/spec/scenario.md): load, validate, and turn into the world's
+"""Scenario files (docs/scenario.md): load, validate, and turn into the world's
 scene and person. Unknown keys and bad values are errors naming the file and the field."""
 
 from __future__ import annotations

@@ -1,11 +1,11 @@
 """One scripted tree run: a scenario, in sim time, headless, with a run record and a summary
-whose keys ../shared/spec/scenario.md fixes."""
+whose keys docs/scenario.md fixes."""
 
 from __future__ import annotations
 
 import dataclasses
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 import numpy as np
@@ -76,13 +76,9 @@ def run_scenario(scenario: Scenario, profile: Profile, seed: int | None = None,
                 if status.separation and status.separation.distance_m is not None:
                     d = status.separation.distance_m
                     min_dist = d if min_dist is None else min(min_dist, d)
-            if progress:  # each leaf once it finishes, with its last word
-                for b in snap.behaviours:
-                    if b.kind == "behaviour" and last_status.get(b.id) != b.status and \
-                            b.status in ("SUCCESS", "FAILURE") and b.depth > 1:
-                        mark = "ok  " if b.status == "SUCCESS" else "FAIL"
-                        progress(f"{snap.sim_time:7.2f} s  {mark} {b.name}: {b.feedback}")
-                    last_status[b.id] = b.status
+            if progress:
+                for line in step_lines(snap.sim_time, map(vars, snap.behaviours), last_status):
+                    progress(line)
         if not runner.done:
             reason = f"no outcome within {MAX_SIM_S:.0f} s of sim time"
             runner.shutdown()
@@ -105,6 +101,20 @@ def run_scenario(scenario: Scenario, profile: Profile, seed: int | None = None,
         record.close()
         hal.disconnect()
     return summary
+
+
+def step_lines(sim_time: float, tree: Iterable[dict], last_status: dict[str, str]) -> list[str]:
+    """What ``handover run`` prints for one tick (a snapshot's behaviours as dicts, as a run
+    record's tick holds them): each leaf below the top two levels that has just finished, with
+    its last word. ``last_status`` carries each behaviour's status on to the next tick."""
+    lines = []
+    for b in tree:
+        if b["kind"] == "behaviour" and b["depth"] > 1 and b["status"] in (
+                "SUCCESS", "FAILURE") and last_status.get(b["id"]) != b["status"]:
+            mark = "ok  " if b["status"] == "SUCCESS" else "FAIL"
+            lines.append(f"{sim_time:7.2f} s  {mark} {b['name']}: {b['feedback']}")
+        last_status[b["id"]] = b["status"]
+    return lines
 
 
 def _apply_event(event: dict, hal, record: RunRecord) -> None:

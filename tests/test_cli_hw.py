@@ -1,10 +1,12 @@
-"""``handover hw check`` and the CLI's handling of bad flags."""
+"""``handover hw check``, the CLI's help and its handling of bad flags."""
 
 from __future__ import annotations
 
 import json
 import subprocess
 import sys
+
+import pytest
 
 from app.commands.hw import check_devices
 from hardware.hal import build_hal
@@ -47,7 +49,32 @@ def test_unknown_flag_and_subcommand_exit_2_without_traceback():
         assert "Traceback" not in result.stderr and result.stderr.count("\n") == 1
 
 
+@pytest.mark.parametrize("args, line", [
+    (["--bogus"], "handover: unrecognized arguments: --bogus"),
+    ([], "handover: a command is required (see 'handover --help')"),
+    (["run", "--scenario", "x.yaml", "--bogus"], "handover run: unrecognized arguments: --bogus"),
+    (["run"], "handover run: the following arguments are required: --scenario"),
+    (["hw", "check", "--bogus"], "handover hw check: unrecognized arguments: --bogus"),
+    (["hw"], "handover hw: a command is required (see 'handover hw --help')"),
+])
+def test_a_usage_error_names_the_command_once(args, line):
+    result = handover(*args)
+    assert result.returncode == 2 and result.stderr == line + "\n"
+
+
+def test_help_tells_a_user_what_it_is_and_how_to_start():
+    out = handover("--help").stdout
+    assert out.startswith("usage: handover [-h] COMMAND ...\n\n"
+                          "Hand a person the object they ask for: a behaviour-tree robot\n"
+                          "on MuJoCo simulation or real hardware.\n")
+    assert ("examples:\n"
+            "  handover run --profile sim --scenario scenarios/delivered_red_cup.yaml\n"
+            "  handover console --profile sim\n") in out
+    assert "``" not in out and "app/commands" not in out  # no developer docstring
+
+
 def test_help_is_available_for_each_command():
-    for args in (["--help"], ["hw", "check", "--help"], ["bench", "--help"], ["profiles", "--help"]):
+    for args in (["--help"], ["hw", "check", "--help"], ["bench", "--help"],
+                 ["profiles", "--help"]):
         result = handover(*args)
         assert result.returncode == 0 and "usage" in result.stdout

@@ -367,8 +367,28 @@ def test_parse_command_json(cli, capsys) -> None:
     assert cli(["parse", "Bring me the cup", "--objects", "red cup, blue cup", "--json"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out == {"intent": "request", "kind": "cup", "color": None, "target": None,
-                   "clarify": "Which cup, the red one or the blue one?"}
-    assert set(out) == {"intent", "kind", "color", "target", "clarify"}
+                   "object": None, "clarify": "Which cup, the red one or the blue one?"}
+
+
+def test_parse_command_names_the_object_beside_its_index(cli, capsys) -> None:
+    assert cli(["parse", "the blue one", "--objects", "red cup, blue ball", "--json"]) == 0
+    out = json.loads(capsys.readouterr().out)
+    assert out["target"] == 1 and out["object"] == {"kind": "ball", "color": "blue"}
+    assert cli(["parse", "the blue one", "--objects", "red cup, blue ball"]) == 0
+    assert "target: 1 (blue ball)\n" in capsys.readouterr().out
+
+
+def test_parse_command_without_objects_parses_the_utterance_alone(cli, capsys) -> None:
+    assert cli(["parse", "could you bring me the red cup", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out) == {
+        "intent": "request", "kind": "cup", "color": "red", "target": None, "object": None,
+        "clarify": None}
+    assert cli(["parse", "could you bring me the red cup"]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith("intent: request\nkind: cup\ncolor: red\n")
+    assert "no table given" in out and "nothing on the table" not in out
+    assert cli(["parse", "could you bring me the red cup", "--objects", "-"]) == 0  # empty
+    assert "there is nothing on the table" in capsys.readouterr().out
 
 
 def test_parse_command_bad_objects(cli, capsys) -> None:

@@ -12,7 +12,7 @@ from hardware.profile import DEFAULT_PROFILE, load_profile
 
 def register(sub) -> None:
     p = sub.add_parser("hw", help="hardware tools")
-    hw = p.add_subparsers(dest="hw_command", required=True, parser_class=type(p))
+    hw = p.add_subparsers(dest="hw_command", metavar="COMMAND", parser_class=type(p))
     c = hw.add_parser("check", help="connect, read and disconnect every device of a profile")
     c.add_argument("--profile", default=DEFAULT_PROFILE, help="profile name or YAML path")
     c.add_argument("--json", action="store_true", help="print one JSON object")

@@ -1,4 +1,4 @@
-"""``handover run``: scripted tree runs from scenario files (../shared/spec/scenario.md)."""
+"""``handover run``: scripted tree runs from scenario files (docs/scenario.md)."""
 
 from __future__ import annotations
 

@@ -12,15 +12,16 @@ from hardware.audio.wavio import AudioFileError, read_wav
 from hardware.interfaces import HardwareError
 
 
-def transcribe(path: str, objects: list, engine_name: str = "pocketsphinx") -> dict:
-    """Decode ``path`` and parse the text; BadInput for an unusable file or engine."""
+def transcribe(path: str, objects: list | None, engine_name: str = "pocketsphinx") -> dict:
+    """Decode ``path`` and parse the text (against ``objects``, None for no table); BadInput
+    for an unusable file or engine."""
     try:
         pcm, _ = read_wav(path)
     except AudioFileError as exc:
         raise BadInput(str(exc)) from None
     try:
         engine = make_engine(engine_name, {"online": engine_name == "online"})
-        engine.set_vocabulary([w for o in objects for w in (o.color, o.kind) if w])
+        engine.set_vocabulary([w for o in objects or () for w in (o.color, o.kind) if w])
         if hasattr(engine, "warm_up"):
             engine.warm_up()  # model loading is not decoding time
         heard = engine.recognize(pcm)
@@ -34,15 +35,18 @@ def transcribe(path: str, objects: list, engine_name: str = "pocketsphinx") -> d
 
 def run(args: argparse.Namespace) -> int:
     objects = objects_arg(args.objects)
-    print_result(transcribe(args.wav, objects, args.engine), args.json)
+    print_result(transcribe(args.wav, objects, args.engine), args.json, objects is not None)
     return 0
 
 
 def register(subparsers) -> None:
+    description = (__doc__ or "").split(":", 1)[-1].strip().replace("``", "")
     p = subparsers.add_parser("transcribe", help="recognise a WAV file offline, then parse it",
-                              description=(__doc__ or "").split(":", 1)[-1].strip().replace("``", ""))
+                              description=description)
     p.add_argument("wav", help="a WAV file (PCM, 8-192 kHz; resampled to 16 kHz)")
-    p.add_argument("--objects", default="", help="objects on the table: 'red cup, blue ball'")
+    p.add_argument("--objects", default=None,
+                   help="objects on the table, 'red cup, blue ball' ('-' for none), to resolve "
+                        "the request against")
     p.add_argument("--engine", default="pocketsphinx", choices=[e for e in ENGINES
                                                                if e != "online"],
                    help="speech engine (default: pocketsphinx grammar)")

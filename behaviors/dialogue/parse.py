@@ -15,7 +15,7 @@ from dataclasses import asdict, dataclass
 
 INTENTS = ("request", "yes", "no", "stop", "cancel", "greet", "help", "unknown")
 
-#: Kinds and colours of the simulated world (spec/scenario.md), each with the words that mean it.
+#: Kinds and colours of the simulated world (docs/scenario.md), each with the words that mean it.
 KIND_WORDS: dict[str, tuple[str, ...]] = {
     "cup": ("cup", "mug", "teacup", "beaker", "tumbler", "glass", "coffee cup", "tea cup"),
     "ball": ("ball", "sphere", "orb", "globe"),
