@@ -13,7 +13,9 @@ Factories take a plain config dict (from a profile) and validate it before build
     ``entries``: text backend: initial utterances (strings or {say|silent|audio})
     ``wait_for_input``: text backend: keep listening until fed (the console)
     ``files``: wav backend: the WAV files, one per listen
-    ``device_index``, ``calibrate_s``, ``phrase_limit_s``: microphone backend
+    ``device_index``, ``calibrate_s``, ``phrase_limit_s``: microphone backend (sounddevice, i.e.
+    PortAudio; ``device_index`` is a PortAudio device index or a substring of a device name,
+    null for the default input: an audio server's default source)
 
 ``make_speech_output(config, clock=None)``
     ``backend``: ``console`` (default) | ``pyttsx3``
@@ -97,7 +99,11 @@ def make_speech_input(config: dict | None = None,
         if not isinstance(files, list):
             raise ValueError("speech_in files: expected a list of WAV paths")
         return WavSpeechInput(engine, files, clock=clock)
-    return MicrophoneSpeechInput(engine, config.get("device_index"),
+    device = config.get("device_index")
+    if device is not None and (isinstance(device, bool) or not isinstance(device, (int, str))):
+        raise ValueError("speech_in device_index: expected a PortAudio device index or a "
+                         "substring of a device name")
+    return MicrophoneSpeechInput(engine, device,
                                  float(config.get("calibrate_s", 1.0)),
                                  float(config.get("phrase_limit_s", 8.0)), clock=clock)
 

@@ -20,6 +20,7 @@ from hardware.interfaces import (
     ConnectionFailed,
     DeviceFault,
     DeviceNotConnected,
+    HardwareError,
     Heard,
     SpeechInput,
 )
@@ -248,13 +249,19 @@ class WavSpeechInput(_Base):
 
 
 class MicrophoneSpeechInput(_Base):
-    """SpeechRecognition's ``Microphone`` (PyAudio) with ambient-noise calibration at connect;
-    captured audio is decoded with ``engine``. Fails with ConnectionFailed when there is no
-    PyAudio or no input device, so the caller can fall back to typed input."""
+    """A microphone through ``sounddevice`` (PortAudio, Debian's libportaudio2; with an audio
+    server such as PulseAudio or PipeWire, its default source). ``connect`` calibrates
+    SpeechRecognition's energy threshold on ``calibrate_s`` of ambient noise; each ``listen``
+    waits up to ``timeout_s`` of audio for a phrase, takes at most ``phrase_limit_s`` of it
+    (SpeechRecognition's endpointing) and decodes it with ``engine``. ``device_index`` is a
+    PortAudio device index, a substring of a device name, or None for the default input.
+    Without PortAudio or an input device ``connect`` raises ConnectionFailed with the reason,
+    so the caller can fall back to typed input; a device that stops delivering audio makes
+    ``poll()`` raise DeviceFault within seconds."""
 
     name = "speech_in.microphone"
 
-    def __init__(self, engine: Engine, device_index: int | None = None,
+    def __init__(self, engine: Engine, device_index: int | str | None = None,
                  calibrate_s: float = 1.0, phrase_limit_s: float = 8.0,
                  clock: Clock | None = None) -> None:
         super().__init__(clock)
@@ -262,47 +269,62 @@ class MicrophoneSpeechInput(_Base):
         self.device_index = device_index
         self.calibrate_s = calibrate_s
         self.phrase_limit_s = phrase_limit_s
-        self._sr = None
-        self._mic = None
+        self._sd = None
+        self._device: tuple[int, str, int] | None = None  # PortAudio index, name, sample rate
         self._recognizer = None
         self._worker: _Worker | None = None
+        self._source = None  # the capture running for the current listen
 
     def connect(self) -> None:
         try:
             import speech_recognition as sr
-        except ImportError:
-            raise ConnectionFailed("microphone needs the SpeechRecognition package") from None
+
+            from hardware.audio import capture
+        except ImportError as exc:
+            raise ConnectionFailed(f"{self.name}: needs the SpeechRecognition package "
+                                   f"({exc})") from None
         try:
-            mic = sr.Microphone(device_index=self.device_index, sample_rate=16000)
-        except AttributeError as exc:  # SpeechRecognition's way of saying "no PyAudio"
-            raise ConnectionFailed(
-                f"no microphone: {exc} (install PyAudio and portaudio, or use the 'text' "
-                "speech input)") from None
-        except OSError as exc:
-            raise ConnectionFailed(f"no microphone: {exc}") from None
-        rec = sr.Recognizer()
-        try:
-            with mic as source:
+            sd = capture.portaudio()
+            device = capture.find_input(sd, self.device_index)
+            rec = sr.Recognizer()
+            with capture.SoundDeviceSource(sd, device[0], device[2]) as source:
                 rec.adjust_for_ambient_noise(source, duration=self.calibrate_s)
-        except Exception as exc:  # noqa: BLE001 - PyAudio errors for a missing device
-            raise ConnectionFailed(f"no usable microphone: {exc}") from None
+        except HardwareError as exc:
+            raise ConnectionFailed(f"{self.name}: {exc}") from None
         if hasattr(self.engine, "warm_up"):
-            self.engine.warm_up()
-        self._sr, self._mic, self._recognizer = sr, mic, rec
+            try:
+                self.engine.warm_up()
+            except ConnectionFailed:
+                raise
+            except Exception as exc:  # noqa: BLE001 - vendor load errors
+                raise ConnectionFailed(f"{self.name}: speech engine failed to load: "
+                                       f"{exc}") from None
+        self._sd, self._device, self._recognizer = sd, device, rec
         super().connect()
+
+    def read(self) -> dict:
+        self._check()
+        index, name, rate = self._device
+        return {"device": f"{index} {name}", "sample_rate_hz": rate,
+                "energy_threshold": round(self._recognizer.energy_threshold, 1)}
 
     def listen(self, timeout_s: float) -> None:
         self._check()
-        self._result = None
-        sr, mic, rec = self._sr, self._mic, self._recognizer
+        self.cancel()
+        import speech_recognition as sr
+
+        from hardware.audio.capture import SoundDeviceSource
+
+        rec, (index, _, rate) = self._recognizer, self._device
+        source = self._source = SoundDeviceSource(self._sd, index, rate)
         vocab, context = list(self._vocabulary), self._context
 
         def job() -> Heard:
             import numpy as np
 
             try:
-                with mic as source:
-                    audio = rec.listen(source, timeout=timeout_s,
+                with source:
+                    audio = rec.listen(source, timeout=max(timeout_s, 0.1),
                                        phrase_time_limit=self.phrase_limit_s)
             except sr.WaitTimeoutError:
                 return timeout_heard()
@@ -327,4 +349,7 @@ class MicrophoneSpeechInput(_Base):
 
     def cancel(self) -> None:
         super().cancel()
-        self._worker = None  # the capture thread ends at its own timeout; its result is dropped
+        if self._source is not None:
+            self._source.stop()  # the capture thread ends at its next read; its result is dropped
+        self._source = None
+        self._worker = None
