@@ -32,6 +32,7 @@ demo: install
 	$(BIN)/handover run --profile sim --scenario scenarios/delivered_red_cup.yaml
 
 test: install
+	$(BIN)/lint-imports --no-cache
 	$(BIN)/python -m pytest
 
 bench: install

@@ -8,7 +8,7 @@ from pathlib import Path
 
 import pytest
 
-from behaviors.dialogue.parse import normalise, parse, parse_objects
+from language.parse import normalise, parse, parse_objects
 from behaviors.dialogue.resolve import (
     AMBIGUOUS,
     NOT_FOUND,

@@ -17,7 +17,7 @@ import app.cli
 from app.record import read_record
 from app.scenario import load_scenario, parse_scenario
 from app.scripted import step_lines
-from bench import Result
+from app.bench import Result
 from hardware.config import ConfigError
 
 README = REPO / "README.md"

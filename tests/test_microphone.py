@@ -16,7 +16,7 @@ import pytest
 import yaml
 
 from app.console.session import Session
-from behaviors.dialogue.parse import parse
+from language.parse import parse
 from hardware.audio import make_speech_input
 from hardware.audio.inputs import MicrophoneSpeechInput
 from hardware.interfaces import ConnectionFailed

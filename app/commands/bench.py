@@ -7,7 +7,7 @@ import json
 import os
 
 from app.errors import BadInput
-from bench import BENCHES
+from app.bench import BENCHES
 from hardware import netguard
 
 

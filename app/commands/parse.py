@@ -8,7 +8,7 @@ import json
 from dataclasses import dataclass
 
 from app.errors import BadInput
-from behaviors.dialogue.parse import parse, parse_objects
+from language.parse import parse, parse_objects
 from behaviors.dialogue.resolve import describe, resolve
 
 

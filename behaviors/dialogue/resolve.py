@@ -14,7 +14,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Protocol
 
-from behaviors.dialogue.parse import Parse, canonical_color, canonical_kind
+from language.parse import Parse, canonical_color, canonical_kind
 
 RESOLVED = "resolved"
 AMBIGUOUS = "ambiguous"

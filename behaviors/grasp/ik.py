@@ -13,11 +13,17 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from hardware.fr3_model import ARM_DOF, HOME_Q, TCP_FRAME, fr3_model
+from hardware.fr3 import (
+    ARM_DOF,
+    HOME_Q,
+    REACH_M,
+    SHOULDER_M,
+    TCP_FRAME,
+    TCP_OFFSET_M,
+    fr3_model,
+)
 
-SHOULDER = np.array([0.0, 0.0, 0.333])  # joint 2 of the FR3 in the base frame (m)
-FLANGE_TO_TCP_M = 0.1034
-MAX_SHOULDER_TO_FLANGE_M = 0.90  # the FR3 reaches 0.855 m: beyond this, no iteration is needed
+MAX_SHOULDER_TO_FLANGE_M = REACH_M + 0.045  # beyond this, no iteration is needed
 
 
 @dataclass(frozen=True)
@@ -67,8 +73,8 @@ class IKSolver:
         (the home posture by default). With ``table_z``, the wrist joints (4 to 7) must also
         stay ``min_link_height_m`` above the table, which their links' radius needs."""
         pose = np.asarray(pose, dtype=float)
-        flange = pose[:3, 3] - FLANGE_TO_TCP_M * pose[:3, 2]
-        if np.linalg.norm(flange - SHOULDER) > MAX_SHOULDER_TO_FLANGE_M:
+        flange = pose[:3, 3] - TCP_OFFSET_M * pose[:3, 2]
+        if np.linalg.norm(flange - SHOULDER_M) > MAX_SHOULDER_TO_FLANGE_M:
             q = self.seed.copy() if q0 is None else np.asarray(q0, float).copy()
             return IKResult(False, q, float("inf"), float("inf"), 0, "beyond the arm's reach")
         target = pin.SE3(pose[:3, :3], pose[:3, 3])

@@ -28,13 +28,16 @@ import numpy as np
 from scipy.spatial import ConvexHull, QhullError
 
 from behaviors.perception.types import UNKNOWN, DetectedObject
+from language.vocabulary import COLORS
 
 # ---------------------------------------------------------------- colour
 
-COLOR_NAMES = ("red", "green", "blue", "yellow", "orange", "purple")
+COLOR_NAMES = COLORS
 # Hue (degrees) of each colour as the camera sees it; overexposed orange drifts to ~37 and
 # yellow to ~60, still on their side of the half-way boundaries (43 between them).
-COLOR_HUES_DEG = np.array([0.0, 125.0, 230.0, 56.0, 30.0, 281.0], dtype=np.float32)
+_HUE_DEG = {"red": 0.0, "green": 125.0, "blue": 230.0, "yellow": 56.0, "orange": 30.0,
+            "purple": 281.0}
+COLOR_HUES_DEG = np.array([_HUE_DEG[c] for c in COLOR_NAMES], dtype=np.float32)
 MIN_SATURATION = 0.45  # below: grey, white, skin, highlights
 MIN_VALUE = 0.12  # below: too dark for the hue to mean anything
 MAX_HUE_DISTANCE_DEG = 40.0  # farther from every vocabulary hue: no colour

@@ -26,15 +26,9 @@ from collections.abc import Iterable
 
 import numpy as np
 
-from hardware.audio.grammar import (
-    COLORS,
-    CONTEXTS,
-    KINDS,
-    build_jsgf,
-    grammar_regex,
-    in_grammar,
-)
+from hardware.audio.grammar import CONTEXTS, build_jsgf, grammar_regex, in_grammar
 from hardware.interfaces import ConnectionFailed, DeviceFault, Heard
+from language.vocabulary import COLORS, KINDS
 
 RATE_HZ = 16000
 PAD_S = 0.3  # silence added around an utterance: the decoder needs leading/trailing silence
@@ -52,7 +46,7 @@ def condition(pcm: np.ndarray, seed: int = 0) -> np.ndarray:
 
 def parse_intent(text: str) -> str:
     """The dialogue parser's intent for ``text``."""
-    from behaviors.dialogue.parse import parse  # pure-Python algorithm module, no py_trees
+    from language.parse import parse  # pure-Python algorithm module, no py_trees
 
     return parse(text).intent
 
@@ -127,7 +121,7 @@ class PocketSphinxGrammar(Engine):
         colours and kinds (more accurate; a request for something absent is then heard as
         something present, which the confirmation step catches); otherwise the whole
         vocabulary plus any unknown table word."""
-        from behaviors.dialogue.parse import canonical_color, canonical_kind
+        from language.parse import canonical_color, canonical_kind
 
         table_colors, table_kinds = [], []
         for w in words:

@@ -11,8 +11,7 @@ from __future__ import annotations
 import re
 from collections.abc import Iterable
 
-COLORS = ("red", "green", "blue", "yellow", "orange", "purple")
-KINDS = ("cup", "ball", "box", "bottle", "can")
+from language.vocabulary import COLORS, KINDS
 
 #: rule name → alternatives; "<name>" refers to a rule, "[...]" is optional (no nesting).
 RULES: dict[str, list[str]] = {

@@ -31,8 +31,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hardware.audio.grammar import COLORS, KINDS, short_sentences
+from hardware.audio.grammar import short_sentences
 from hardware.interfaces import ConnectionFailed, DeviceFault
+from language.vocabulary import COLORS, KINDS
 
 RATE_HZ = 16000
 
@@ -156,7 +157,7 @@ class WhisperScorer:
 
 def _short_sentences_with_intents(context: str) -> list[tuple[str, str]]:
     """(sentence, intent) for the context's sentences that name no object."""
-    from behaviors.dialogue.parse import parse
+    from language.parse import parse
 
     return [(s, parse(s).intent) for s in short_sentences(context)]
 
@@ -264,7 +265,7 @@ class Verifier:
         audio. ``colors``/``kinds``: the words the grammar offered; ``table``: the colours
         and kinds on the table, which object phrases are rewritten with (default: the
         grammar's)."""
-        from behaviors.dialogue.parse import parse
+        from language.parse import parse
 
         colors, kinds = list(colors), list(kinds)
         t_colors, t_kinds = (list(table[0]) or colors, list(table[1]) or kinds) if table else (

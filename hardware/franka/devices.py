@@ -23,6 +23,7 @@ from typing import Any
 
 import numpy as np
 
+from hardware import fr3
 from hardware.interfaces import (
     Arm,
     CommandRejected,
@@ -38,14 +39,7 @@ from hardware.interfaces import (
 from hardware.netguard import refuse_unless_loopback
 
 ROBOT_PORT, GRIPPER_PORT = 1337, 1338
-# FR3 joint limits (rad), from Franka's datasheet
-FR3_Q_MIN = np.array([-2.7437, -1.7837, -2.9007, -3.0421, -2.8065, 0.5445, -3.0159])
-FR3_Q_MAX = np.array([2.7437, 1.7837, 2.9007, -0.1518, 2.8065, 4.5169, 3.0159])
-HOME_Q = (0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398)
-FR3_MAX_TCP_SPEED_MPS = 1.7  # franky's translational velocity limit per axis
-SHOULDER_M = np.array([0.0, 0.0, 0.333])  # joint 2 in the base frame
-FLANGE_TO_TCP_M = 0.1034
-REACH_M = 0.78  # flange from the shoulder, with margin below the FR3's 0.855 m
+REACH_MARGIN_M = 0.075  # targets farther than the FR3's reach less this are pulled in
 MONITOR_PERIOD_S = 0.004
 SETTLED_RAD_S = 0.01  # joint speed norm below which the arm has stopped converging
 SETTLE_S = 1.0  # at most this long after the trajectory ends
@@ -271,13 +265,14 @@ class _Motion:
 def _within_reach(pose: np.ndarray) -> np.ndarray:
     """``pose``, or the nearest pose with the same orientation that the arm can reach: an
     unreachable target is approached as far as it goes and then reported as not reached."""
-    flange = pose[:3, 3] - pose[:3, 2] * FLANGE_TO_TCP_M
-    v = flange - SHOULDER_M
+    flange = pose[:3, 3] - pose[:3, 2] * fr3.TCP_OFFSET_M
+    v = flange - fr3.SHOULDER_M
     dist = float(np.linalg.norm(v))
-    if dist <= REACH_M:
+    reach = fr3.REACH_M - REACH_MARGIN_M
+    if dist <= reach:
         return pose
     out = pose.copy()
-    out[:3, 3] = SHOULDER_M + v * (REACH_M / dist) + pose[:3, 2] * FLANGE_TO_TCP_M
+    out[:3, 3] = fr3.SHOULDER_M + v * (reach / dist) + pose[:3, 2] * fr3.TCP_OFFSET_M
     return out
 
 
@@ -298,14 +293,14 @@ class FrankaArm(_FrankyDevice, Arm):
                  max_contact_force_n: float = 60.0, max_joint_torque_nm: float = 40.0,
                  dynamics_factor: float = 1.0, realtime: bool = False, timeout_s: float = 0.5,
                  position_tolerance_m: float = 0.005, orientation_tolerance_rad: float = 0.03,
-                 home_q: tuple[float, ...] = HOME_Q, clock: Any = None) -> None:
+                 home_q: tuple[float, ...] = fr3.HOME_Q, clock: Any = None) -> None:
         super().__init__(host, simulator, timeout_s, clock)
         if controller not in ("cartesian_impedance", "joint_impedance"):
             raise ValueError(f"unknown controller {controller!r}")
         self.controller = controller
         self._stiffness = (float(stiffness_n_per_m), float(rotational_stiffness_nm_per_rad))
         self._stiffness_pending = False
-        self.max_tcp_speed_mps = min(float(max_tcp_speed_mps), FR3_MAX_TCP_SPEED_MPS)
+        self.max_tcp_speed_mps = min(float(max_tcp_speed_mps), fr3.MAX_TCP_SPEED_MPS)
         self._speed_cap = self.max_tcp_speed_mps
         self.max_contact_force_n = float(max_contact_force_n)
         self.max_joint_torque_nm = float(max_joint_torque_nm)
@@ -413,8 +408,8 @@ class FrankaArm(_FrankyDevice, Arm):
 
     def move_to_joints(self, q: np.ndarray, speed_scale: float = 0.5) -> None:
         q = np.asarray(q, dtype=float)
-        if q.shape != (7,) or not np.all(np.isfinite(q)) or np.any(q < FR3_Q_MIN) \
-                or np.any(q > FR3_Q_MAX):
+        if q.shape != (7,) or not np.all(np.isfinite(q)) or np.any(q < fr3.Q_MIN) \
+                or np.any(q > fr3.Q_MAX):
             raise CommandRejected("arm: joint target outside the FR3's joint limits")
         if not 0 < speed_scale <= 1:
             raise CommandRejected(f"arm: speed_scale must be in (0, 1], got {speed_scale}")
@@ -433,7 +428,7 @@ class FrankaArm(_FrankyDevice, Arm):
         d = target[:3, 3] - np.array(state.O_T_EE.matrix)[:3, 3]
         ratio = float(np.max(np.abs(d)) / np.linalg.norm(d)) if np.linalg.norm(d) > 1e-9 else 1
         speed = min(m.speed, self._speed_cap)
-        factor = float(np.clip(speed * ratio / FR3_MAX_TCP_SPEED_MPS, 1e-3, 1.0))
+        factor = float(np.clip(speed * ratio / fr3.MAX_TCP_SPEED_MPS, 1e-3, 1.0))
         accel = float(np.clip(max(factor * 2, 0.5), 1e-3, 1.0))  # brakes fast to a new cap
         return f.CartesianMotion(f.Affine(target), f.ReferenceType.Absolute,
                                  relative_dynamics_factor=f.RelativeDynamicsFactor(

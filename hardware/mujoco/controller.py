@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from hardware.fr3_model import TCP_FRAME, fr3_model
+from hardware.fr3 import TCP_FRAME, TORQUE_LIMITS_NM, fr3_model
 from hardware.interfaces import MotionStatus
 from hardware.mujoco.control_law import (
     cartesian_impedance,
@@ -21,7 +21,6 @@ from hardware.mujoco.control_law import (
     nullspace_projector,
     path_reference,
 )
-from hardware.mujoco.scene import TORQUE_LIMITS
 
 ACCEL_MPS2 = 1.5  # path acceleration (m/s^2): gentle enough to carry a cup
 ROT_RADIUS_M = 0.15  # converts rotation to an equivalent path length
@@ -117,7 +116,7 @@ class ArmController:
         self.lower, self.upper = lower, upper
         self.home_q = home_q.copy()
         self.gains = gains or ControlGains()
-        self.tau_limit = np.array(TORQUE_LIMITS)
+        self.tau_limit = np.array(TORQUE_LIMITS_NM)
         self.q9 = np.zeros(self.model.nq)
         self.v9 = np.zeros(self.model.nv)
         # filled by update_kinematics()

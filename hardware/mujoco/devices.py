@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 
+from hardware.fr3 import GRIPPER_MAX_WIDTH_M, HOME_Q
 from hardware.interfaces import (
     Arm,
     Camera,
@@ -25,8 +26,7 @@ from hardware.interfaces import (
     RGBDFrame,
     Wrench,
 )
-from hardware.mujoco.scene import HOME_Q
-from hardware.mujoco.world import GRIPPER_MAX_FORCE_N, GRIPPER_MAX_WIDTH_M, MujocoWorld
+from hardware.mujoco.world import GRIPPER_MAX_FORCE_N, MujocoWorld
 
 
 class _MujocoDevice:

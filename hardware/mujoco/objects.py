@@ -9,9 +9,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-KINDS = ("cup", "ball", "box", "bottle", "can")
-COLORS = ("red", "green", "blue", "yellow", "orange", "purple")
-
 RGBA = {
     "red": (0.85, 0.08, 0.08, 1.0),
     "green": (0.10, 0.65, 0.15, 1.0),

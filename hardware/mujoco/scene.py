@@ -9,23 +9,13 @@ from __future__ import annotations
 
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass, field
-from importlib import resources
-from pathlib import Path
 
 import numpy as np
 
+from hardware.fr3 import arm_mjcf
 from hardware.mujoco.objects import object_body_xml
 
-ARM_JOINTS = tuple(f"fr3_joint{i}" for i in range(1, 8))
-FINGER_JOINTS = ("finger_joint1", "finger_joint2")
-TORQUE_LIMITS = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)
-HOME_Q = (0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398)
-TCP_OFFSET_M = 0.1034  # flange to the centre between the fingertips, as Franka defines it
 TABLE_COLOR = "0.55 0.53 0.50 1"
-
-
-def _franky_assets() -> Path:
-    return Path(str(resources.files("franky_sim") / "assets"))
 
 
 @dataclass(frozen=True)
@@ -63,37 +53,6 @@ def _look_at_xyaxes(pos: np.ndarray, target: np.ndarray) -> str:
     x /= np.linalg.norm(x)
     y = np.cross(x, fwd)
     return " ".join(f"{v:.6f}" for v in (*x, *y))
-
-
-def arm_mjcf() -> str:
-    """The FR3 arm and hand alone, with torque motors, the TCP and F/T sites: the model both
-    MuJoCo (inside the world) and Pinocchio (``buildModelFromMJCF``) load."""
-    root = ET.parse(_franky_assets() / "fr3.xml").getroot()
-    root.find("compiler").set("meshdir", str(_franky_assets() / "meshes"))
-    for key in root.findall("keyframe"):
-        root.remove(key)
-    actuator = root.find("actuator")
-    for act in list(actuator):
-        actuator.remove(act)
-    for joint, limit in zip(ARM_JOINTS, TORQUE_LIMITS):
-        ET.SubElement(actuator, "motor", name=joint, joint=joint, ctrlrange=f"{-limit} {limit}")
-    # The hand's two fingers are coupled by the tendon; force on the tendon closes or opens.
-    ET.SubElement(actuator, "motor", name="hand", tendon="split", ctrlrange="-140 140")
-    hand = root.find(".//body[@name='hand']")
-    ET.SubElement(hand, "site", name="ft_site", pos="0 0 0", size="0.01", group="4")
-    ET.SubElement(hand, "site", name="tcp", pos=f"0 0 {TCP_OFFSET_M}", size="0.005", group="4")
-    ET.SubElement(hand, "camera", name="wrist_cam", pos="0.05 0 0.02", fovy="70",
-                  xyaxes="0 -1 0 1 0 0")
-    for body in root.iter("body"):
-        if body.get("name") in ("left_finger", "right_finger"):
-            for geom in body.findall("geom"):
-                if geom.get("class", "").startswith("fingertip_pad"):
-                    geom.set("friction", "1.5 0.02 0.001")
-                    geom.set("condim", "6")
-    sensor = ET.SubElement(root, "sensor")
-    ET.SubElement(sensor, "force", name="ft_force", site="ft_site")
-    ET.SubElement(sensor, "torque", name="ft_torque", site="ft_site")
-    return ET.tostring(root, encoding="unicode")
 
 
 def world_mjcf(scene: SceneSpec, timestep_s: float = 0.001) -> str:

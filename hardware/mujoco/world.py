@@ -21,6 +21,7 @@ import numpy as np
 os.environ.setdefault("MUJOCO_GL", "egl")
 import mujoco
 
+from hardware.fr3 import ARM_JOINTS, FINGER_JOINTS, GRIPPER_MAX_WIDTH_M, HOME_Q
 from hardware.interfaces import DeviceFault, MotionStatus
 from hardware.mujoco.controller import (
     REACHED_POS_M,
@@ -35,16 +36,9 @@ from hardware.mujoco.controller import (
 )
 from hardware.mujoco.human import HumanConfig, SimulatedHuman
 from hardware.mujoco.objects import SPECS
-from hardware.mujoco.scene import (
-    ARM_JOINTS,
-    FINGER_JOINTS,
-    HOME_Q,
-    SceneSpec,
-    world_mjcf,
-)
+from hardware.mujoco.scene import SceneSpec, world_mjcf
 
 FT_HISTORY = 2048  # samples (about 2 s at 1 kHz) kept for ForceTorqueSensor.history
-GRIPPER_MAX_WIDTH_M = 0.08
 GRIPPER_MAX_FORCE_N = 70.0
 JOINT_SPEED_RAD_S = 2.0
 MOTION_TIMEOUT_MARGIN_S = 3.0

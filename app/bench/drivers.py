@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-from bench import Result, percentile
+from app.bench import Result, percentile
 
 NETFT_RATE_HZ = 1000.0
 NETFT_SECONDS = 3.0

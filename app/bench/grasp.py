@@ -37,11 +37,11 @@ from behaviors.grasp.behaviour import ATTEMPTS_KEY, REPERCEIVE_KEY, grasp_subtre
 from behaviors.grasp.naive import plan_grasps_naive
 from behaviors.perception import perceive
 from behaviors.perception.cloud import estimate_normals
-from bench import Result, percentile
+from app.bench import Result, percentile
 from hardware.hal import build_hal
-from hardware.mujoco.objects import COLORS, KINDS
 from hardware.mujoco.scene import CameraSpec, ObjectPlacement, SceneSpec
 from hardware.profile import load_profile
+from language.vocabulary import COLORS, KINDS
 
 SEED = 31
 SINGLE_SCENES = 100

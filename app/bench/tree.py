@@ -10,8 +10,8 @@ from pathlib import Path
 import numpy as np
 
 from app.scripted import run_scenario
-from bench import Result, percentile
-from bench.scenarios import random_scenario
+from app.bench import Result, percentile
+from app.bench.scenarios import random_scenario
 from hardware.profile import load_profile
 
 RUNS = 50
@@ -57,7 +57,7 @@ def tick_costs(seed: int = FIRST_SEED) -> tuple[list[float], float]:
         setattr(hal, name, _Timed(getattr(hal, name), spent))
     costs = []
     with tempfile.TemporaryDirectory() as tmp, hal:
-        record = RunRecord(Path(tmp) / "bench.jsonl", {"bench": "tree"})
+        record = RunRecord(Path(tmp) / "app.bench.jsonl", {"bench": "tree"})
         runner = TreeRunner(create_pick_and_handover_tree(), hal, record)
         wall0 = time.perf_counter()
         while not runner.done and hal.now() < 120:

@@ -9,7 +9,7 @@ import time
 
 import numpy as np
 
-from bench import Result, percentile
+from app.bench import Result, percentile
 from hardware.hal import build_hal
 from hardware.profile import load_profile
 

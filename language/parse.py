@@ -13,27 +13,9 @@ import re
 from collections.abc import Iterable
 from dataclasses import asdict, dataclass
 
-INTENTS = ("request", "yes", "no", "stop", "cancel", "greet", "help", "unknown")
+from language.vocabulary import COLOR_WORDS, KIND_WORDS, OTHER_COLORS
 
-#: Kinds and colours of the simulated world (docs/scenario.md), each with the words that mean it.
-KIND_WORDS: dict[str, tuple[str, ...]] = {
-    "cup": ("cup", "mug", "teacup", "beaker", "tumbler", "glass", "coffee cup", "tea cup"),
-    "ball": ("ball", "sphere", "orb", "globe"),
-    "box": ("box", "cube", "block", "carton", "crate", "package", "parcel", "brick"),
-    "bottle": ("bottle", "flask", "water bottle"),
-    "can": ("can", "tin", "canister", "soda can", "tin can", "soda"),
-}
-COLOR_WORDS: dict[str, tuple[str, ...]] = {
-    "red": ("red", "reddish", "crimson", "scarlet", "maroon", "cherry"),
-    "green": ("green", "greenish", "lime", "emerald", "olive"),
-    "blue": ("blue", "bluish", "blueish", "navy", "azure", "cyan", "turquoise", "sky blue"),
-    "yellow": ("yellow", "yellowish", "gold", "golden", "lemon", "mustard"),
-    "orange": ("orange", "orangish", "orangey", "orangy", "amber", "tangerine"),
-    "purple": ("purple", "purplish", "violet", "lilac", "lavender", "mauve", "magenta", "plum"),
-}
-#: Colours outside the simulated world's palette: parsed so that "the pink cup" is not found
-#: rather than silently matched to any cup.
-OTHER_COLORS = ("pink", "white", "black", "grey", "gray", "brown", "silver", "beige", "teal")
+INTENTS = ("request", "yes", "no", "stop", "cancel", "greet", "help", "unknown")
 
 _GENERIC_NOUNS = {
     "one", "ones", "thing", "things", "object", "objects", "item", "items", "stuff", "piece",

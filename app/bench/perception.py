@@ -29,12 +29,13 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from behaviors.perception import perceive
-from bench import Result, percentile
+from app.bench import Result, percentile
 from hardware.hal import build_hal
 from hardware.mujoco.human import HumanConfig
-from hardware.mujoco.objects import COLORS, KINDS, SPECS
+from hardware.mujoco.objects import SPECS
 from hardware.mujoco.scene import ObjectPlacement, SceneSpec
 from hardware.profile import load_profile
+from language.vocabulary import COLORS, KINDS
 
 SCENES = 120
 SEED = 2024

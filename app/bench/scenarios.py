@@ -12,7 +12,8 @@ from pathlib import Path
 import numpy as np
 
 from app.scenario import TABLE_X, TABLE_Y, Scenario, parse_scenario
-from hardware.mujoco.objects import COLORS, KINDS, SPECS
+from hardware.mujoco.objects import SPECS
+from language.vocabulary import COLORS, KINDS
 
 PHRASES = (
     "bring me the {o}", "could you bring me the {o}", "please hand me the {o}",

@@ -28,9 +28,10 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from behaviors.dialogue.parse import parse, parse_objects
 from behaviors.dialogue.resolve import resolve
-from bench import Result
+from app.bench import Result
+from language.parse import parse, parse_objects
+from language.vocabulary import COLORS, KINDS
 
 ROOT = Path(__file__).resolve().parents[1]
 DEV_FILES = (ROOT / "tests" / "data" / "utterances-dev.tsv",
@@ -42,8 +43,6 @@ RATES_WPM = (130, 165, 200)
 #: Heard only in the "other voices" figure (no goal): accents and a female voice the recogniser
 #: was not tuned with at all; en-gb-x-gbcwmd (West Midlands) is the hardest we found.
 OTHER_VOICES = ("en-gb-x-gbclan", "en-gb-x-gbcwmd", "en-us+f3")
-COLORS = ("red", "green", "blue", "yellow", "orange", "purple")
-KINDS = ("cup", "ball", "box", "bottle", "can")
 TEMPLATES = (
     "bring me the {c} {k}", "please hand me the {c} {k}", "can you give me the {c} {k}",
     "pick up the {c} {k}", "i would like the {c} {k}", "get me the {c} {k} please",

@@ -8,12 +8,12 @@ from dataclasses import dataclass, field
 
 # name -> module; a benchmark is listed when it measures something real
 BENCHES = {
-    "sim": "bench.sim",
-    "dialogue": "bench.dialogue",
-    "perception": "bench.perception",
-    "drivers": "bench.drivers",
-    "grasp": "bench.grasp",
-    "tree": "bench.tree",
+    "sim": "app.bench.sim",
+    "dialogue": "app.bench.dialogue",
+    "perception": "app.bench.perception",
+    "drivers": "app.bench.drivers",
+    "grasp": "app.bench.grasp",
+    "tree": "app.bench.tree",
 }
 
 

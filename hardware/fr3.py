@@ -1,0 +1,79 @@
+"""The Franka FR3 arm and hand, described once: joints, limits, home pose, TCP, reach, and
+the Pinocchio model built from the same MJCF (franky-sim's model) the simulation runs.
+
+Used by the simulated arm's controller, the MuJoCo world, the franky driver and the planners
+that need kinematics (IK for grasp reachability), so all of them agree on the robot exactly.
+"""
+
+from __future__ import annotations
+
+import functools
+import tempfile
+import xml.etree.ElementTree as ET
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+
+ARM_DOF = 7
+ARM_JOINTS = tuple(f"fr3_joint{i}" for i in range(1, ARM_DOF + 1))
+FINGER_JOINTS = ("finger_joint1", "finger_joint2")
+TORQUE_LIMITS_NM = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)
+# joint limits (rad), from Franka's datasheet
+Q_MIN = np.array([-2.7437, -1.7837, -2.9007, -3.0421, -2.8065, 0.5445, -3.0159])
+Q_MAX = np.array([2.7437, 1.7837, 2.9007, -0.1518, 2.8065, 4.5169, 3.0159])
+HOME_Q = (0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398)
+TCP_OFFSET_M = 0.1034  # flange to the centre between the fingertips, as Franka defines it
+TCP_FRAME = "tcp"
+SHOULDER_M = np.array([0.0, 0.0, 0.333])  # joint 2 in the base frame
+REACH_M = 0.855  # the flange's farthest distance from the shoulder
+MAX_TCP_SPEED_MPS = 1.7  # franky's translational velocity limit per axis
+GRIPPER_MAX_WIDTH_M = 0.08
+
+
+def _franky_assets() -> Path:
+    return Path(str(resources.files("franky_sim") / "assets"))
+
+
+def arm_mjcf() -> str:
+    """The FR3 arm and hand alone, with torque motors, the TCP and F/T sites: the model both
+    MuJoCo (inside the world) and Pinocchio (``buildModelFromMJCF``) load."""
+    root = ET.parse(_franky_assets() / "fr3.xml").getroot()
+    root.find("compiler").set("meshdir", str(_franky_assets() / "meshes"))
+    for key in root.findall("keyframe"):
+        root.remove(key)
+    actuator = root.find("actuator")
+    for act in list(actuator):
+        actuator.remove(act)
+    for joint, limit in zip(ARM_JOINTS, TORQUE_LIMITS_NM):
+        ET.SubElement(actuator, "motor", name=joint, joint=joint, ctrlrange=f"{-limit} {limit}")
+    # The hand's two fingers are coupled by the tendon; force on the tendon closes or opens.
+    ET.SubElement(actuator, "motor", name="hand", tendon="split", ctrlrange="-140 140")
+    hand = root.find(".//body[@name='hand']")
+    ET.SubElement(hand, "site", name="ft_site", pos="0 0 0", size="0.01", group="4")
+    ET.SubElement(hand, "site", name=TCP_FRAME, pos=f"0 0 {TCP_OFFSET_M}", size="0.005",
+                  group="4")
+    ET.SubElement(hand, "camera", name="wrist_cam", pos="0.05 0 0.02", fovy="70",
+                  xyaxes="0 -1 0 1 0 0")
+    for body in root.iter("body"):
+        if body.get("name") in ("left_finger", "right_finger"):
+            for geom in body.findall("geom"):
+                if geom.get("class", "").startswith("fingertip_pad"):
+                    geom.set("friction", "1.5 0.02 0.001")
+                    geom.set("condim", "6")
+    sensor = ET.SubElement(root, "sensor")
+    ET.SubElement(sensor, "force", name="ft_force", site="ft_site")
+    ET.SubElement(sensor, "torque", name="ft_torque", site="ft_site")
+    return ET.tostring(root, encoding="unicode")
+
+
+@functools.lru_cache(maxsize=1)
+def fr3_model():
+    """The Pinocchio model: nine joints (seven arm joints, two fingers); frames ``tcp`` and
+    ``ft_site``."""
+    import pinocchio as pin
+
+    with tempfile.NamedTemporaryFile("w", suffix=".xml") as f:
+        f.write(arm_mjcf())
+        f.flush()
+        return pin.buildModelFromMJCF(f.name)
