@@ -6,75 +6,136 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Literal
 
 import numpy as np
+from pydantic import ConfigDict, ValidationInfo, field_validator, model_validator
 
-from hardware.config import Choice, ConfigError, ListOf, Num, Opt, Vec, check, load_yaml
+from hardware.config import Config, ConfigError, Problem, Text, load_yaml, number, validate, vector
 from hardware.mujoco.human import HumanConfig
-from hardware.mujoco.objects import COLORS, KINDS, SPECS
+from hardware.mujoco.objects import SPECS
 from hardware.mujoco.scene import ObjectPlacement, SceneSpec
+from language.vocabulary import COLORS, KINDS
 
 OUTCOMES = ("delivered", "declined", "not_found", "not_taken", "aborted", "failed")
 TABLE_X = (0.35, 0.72)
 TABLE_Y = (-0.32, 0.32)
 
 
-def _dialogue_entry(value):
-    if not isinstance(value, dict) or len(value) != 1:
-        raise ValueError("each entry is one of {say: TEXT}, {audio: FILE}, {silent: true}")
-    (key, v), = value.items()
-    if key == "say" and isinstance(v, str) and v.strip():
-        return {"say": v}
-    if key == "audio" and isinstance(v, str) and v.strip():
-        return {"audio": v}
-    if key == "silent" and v is True:
-        return {"silent": True}
-    raise ValueError(f"bad entry {value!r}: use {{say: TEXT}}, {{audio: FILE}} or {{silent: true}}")
+class PlacedObject(Config):
+    """An object on the table; robot base frame, metres and radians."""
+
+    kind: Literal[KINDS]
+    color: Literal[COLORS]
+    at: vector(2)
+    yaw: number(-2 * math.pi, 2 * math.pi) = 0.0
+
+    @field_validator("at")
+    @classmethod
+    def _in_the_placement_area(cls, at: list[float]) -> list[float]:
+        x, y = at
+        if not (TABLE_X[0] <= x <= TABLE_X[1] and TABLE_Y[0] <= y <= TABLE_Y[1]):
+            raise ValueError(f"{at} is off the placement area x {TABLE_X[0]}..{TABLE_X[1]}, "
+                             f"y {TABLE_Y[0]}..{TABLE_Y[1]}")
+        return at
 
 
-def _event(value):
-    if not isinstance(value, dict) or "at" not in value:
-        raise ValueError("each event needs 'at' (sim seconds) and one of estop, human_to")
-    at = value["at"]
-    if isinstance(at, bool) or not isinstance(at, (int, float)) or at < 0:
-        raise ValueError(f"'at' must be a time in seconds >= 0, got {at!r}")
-    rest = {k: v for k, v in value.items() if k != "at"}
-    if rest.keys() == {"estop"} and rest["estop"] is True:
-        return {"at": float(at), "estop": True}
-    if rest.keys() == {"human_to"}:
-        xy = rest["human_to"]
-        if isinstance(xy, list) and len(xy) == 2 and all(
-                isinstance(c, (int, float)) and not isinstance(c, bool) for c in xy):
-            return {"at": float(at), "human_to": [float(c) for c in xy]}
-        raise ValueError(f"human_to must be [x, y] in metres, got {xy!r}")
-    raise ValueError(f"unknown event {value!r} (allowed: estop: true, human_to: [x, y])")
+class Scene(Config):
+    objects: list[PlacedObject]
+    jitter: number(0, 0.05) = 0.0
+    """each object moved up to this far (m), drawn from the seed"""
+
+    @model_validator(mode="after")
+    def _apart(self):
+        for i, a in enumerate(self.objects):
+            for j, b in enumerate(self.objects[:i]):
+                gap = (math.hypot(a.at[0] - b.at[0], a.at[1] - b.at[1])
+                       - SPECS[a.kind].radius_m - SPECS[b.kind].radius_m)
+                if gap < -0.002:
+                    raise Problem(f"overlaps scene.objects[{j}]", "objects", i)
+        return self
 
 
-SCHEMA = {
-    "name": str,
-    "seed": Opt(Num(0, 2**31 - 1, integer=True), 0),
-    "scene": {
-        "objects": ListOf({
-            "kind": Choice(KINDS),
-            "color": Choice(COLORS),
-            "at": Vec(2),
-            "yaw": Opt(Num(-2 * math.pi, 2 * math.pi), 0.0),
-        }),
-        "jitter": Opt(Num(0, 0.05), 0.0),
-    },
-    "human": {
-        "position": Vec(2, -3.0, 3.0),
-        "takes_object": Opt(bool, True),
-        "pull_force": Opt(Num(2.0, 60.0), 12.0),
-        "reach_delay": Opt(Num(0.0, 30.0), 1.0),
-    },
-    "dialogue": Opt(ListOf(_dialogue_entry), []),
-    "events": Opt(ListOf(_event), []),
-    "expect": Opt({
-        "outcome": Choice(OUTCOMES),
-        "object": Opt({"kind": Choice(KINDS), "color": Choice(COLORS)}),
-    }),
-}
+class Person(Config):
+    position: vector(2, -3.0, 3.0)
+    """where the person stands (x, y) in the robot base frame"""
+    takes_object: bool = True
+    """false: the hand comes to the object but never pulls"""
+    pull_force: number(2.0, 60.0) = 12.0
+    """N: how hard the person pulls once holding"""
+    reach_delay: number(0.0, 30.0) = 1.0
+    """s: after the robot presents the object until the hand arrives"""
+
+
+class Line(Config):
+    """What the person says at one listen: one of say, audio, silent."""
+
+    model_config = ConfigDict(json_schema_extra={"oneOf": [
+        {"required": ["say"]}, {"required": ["audio"]}, {"required": ["silent"]}]})
+
+    say: Text | None = None
+    audio: Text | None = None
+    """a WAV file, relative to the scenario file"""
+    silent: Literal[True] | None = None
+    """says nothing; the robot's listen times out"""
+
+    @field_validator("audio")
+    @classmethod
+    def _exists(cls, audio: str, info: ValidationInfo) -> str:
+        folder = (info.context or {}).get("folder")
+        if folder is not None and not (folder / audio).is_file():
+            raise ValueError(f"no such file {audio!r}")
+        return audio
+
+    @model_validator(mode="after")
+    def _one_of(self):
+        if len(self.model_fields_set) != 1:
+            raise ValueError("each entry is one of {say: TEXT}, {audio: FILE}, {silent: true}")
+        return self
+
+
+class Event(Config):
+    """At a sim time: the operator presses emergency stop, or the person walks."""
+
+    model_config = ConfigDict(json_schema_extra={"oneOf": [
+        {"required": ["estop"]}, {"required": ["human_to"]}]})
+
+    at: number(0, why="sim seconds from the start")
+    estop: Literal[True] | None = None
+    human_to: vector(2, -3.0, 3.0) | None = None
+
+    @model_validator(mode="after")
+    def _one_of(self):
+        if (self.estop is None) == (self.human_to is None):
+            raise ValueError("each event is {at: S, estop: true} or {at: S, human_to: [x, y]}")
+        return self
+
+
+class ExpectedObject(Config):
+    kind: Literal[KINDS]
+    color: Literal[COLORS]
+
+
+class Expect(Config):
+    outcome: Literal[OUTCOMES]
+    object: ExpectedObject | None = None
+    """with delivered: what must end up in the hand"""
+
+
+class ScenarioFile(Config):
+    """A scenario (scenarios/*.yaml, docs/scenario.md): the table, the person, what they say,
+    what happens, and the outcome to expect."""
+
+    model_config = ConfigDict(title="handover scenario")
+
+    name: Text
+    seed: number(0, 2**31 - 1, integer=True) = 0
+    scene: Scene
+    human: Person
+    dialogue: list[Line] = []
+    events: list[Event] = []
+    expect: Expect | None = None
+    """without it the run must end delivered"""
 
 
 @dataclass(frozen=True)
@@ -110,33 +171,17 @@ def load_scenario(path: str | Path) -> Scenario:
 
 def parse_scenario(raw: object, path: Path) -> Scenario:
     """Validate a scenario's data; ``path`` names it in messages and anchors audio files."""
-    origin = str(path)
-    data = check(raw, SCHEMA, "", origin)
-    objects = []
-    for i, obj in enumerate(data["scene"]["objects"]):
-        x, y = obj["at"]
-        if not (TABLE_X[0] <= x <= TABLE_X[1] and TABLE_Y[0] <= y <= TABLE_Y[1]):
-            raise ConfigError(f"{origin}: scene.objects[{i}].at: {obj['at']} is off the "
-                              f"placement area x {TABLE_X[0]}..{TABLE_X[1]}, "
-                              f"y {TABLE_Y[0]}..{TABLE_Y[1]}")
-        objects.append(ObjectPlacement(obj["kind"], obj["color"], x, y, obj["yaw"]))
-    for i, a in enumerate(objects):
-        for j in range(i):
-            b = objects[j]
-            gap = math.hypot(a.x - b.x, a.y - b.y) - SPECS[a.kind].radius_m - SPECS[b.kind].radius_m
-            if gap < -0.002:
-                raise ConfigError(f"{origin}: scene.objects[{i}]: overlaps scene.objects[{j}]")
-    for i, entry in enumerate(data["dialogue"]):
-        if "audio" in entry and not (path.parent / entry["audio"]).is_file():
-            raise ConfigError(f"{origin}: dialogue[{i}].audio: no such file {entry['audio']!r}")
-    h = data["human"]
-    human = HumanConfig(tuple(h["position"]), h["takes_object"], h["pull_force"],
-                        h["reach_delay"])
-    expect = data["expect"] or {"outcome": "delivered", "object": None}
-    return Scenario(path, data["name"], data["seed"], tuple(objects), data["scene"]["jitter"],
-                    human, tuple(data["dialogue"]), tuple(sorted(data["events"],
-                                                                 key=lambda e: e["at"])),
-                    expect["outcome"], expect["object"])
+    data = validate(ScenarioFile, raw, str(path), context={"folder": path.parent})
+    objects = tuple(ObjectPlacement(o.kind, o.color, o.at[0], o.at[1], o.yaw)
+                    for o in data.scene.objects)
+    h = data.human
+    human = HumanConfig(tuple(h.position), h.takes_object, h.pull_force, h.reach_delay)
+    events = sorted((e.model_dump(exclude_none=True) for e in data.events), key=lambda e: e["at"])
+    expect = data.expect or Expect(outcome="delivered")
+    return Scenario(path, data.name, data.seed, objects, data.scene.jitter, human,
+                    tuple(line.model_dump(exclude_none=True) for line in data.dialogue),
+                    tuple(events), expect.outcome,
+                    expect.object.model_dump() if expect.object else None)
 
 
 def scenario_files(path: str | Path) -> list[Path]:

@@ -8,6 +8,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from hardware.config import ConfigError
+from hardware.devices_config import BuildContext, Devices
 from hardware.interfaces import (
     Arm,
     Camera,
@@ -86,86 +87,48 @@ class HAL:
 
 
 def build_hal(profile: Profile, scene=None, human=None, seed: int = 0) -> HAL:
-    """Devices for ``profile`` (not yet connected). ``scene`` and ``human`` place the objects
-    and the person in a simulated world; they default to the demo table. A template profile
-    (one with ``<placeholders>`` left) is refused here, before any device is made."""
+    """Devices for ``profile`` (not yet connected), each made by its config's ``make``
+    (``hardware/devices_config.py``). ``scene`` and ``human`` place the objects and the person
+    in a simulated world; they default to the demo table. A template profile (one with
+    ``<placeholders>`` left) is refused here, before any device is made."""
     if profile.is_template:
         raise ConfigError(profile.template_problem())
-    devices: dict[str, object] = {}
-    cfg = profile.devices
-    world = _world(profile, scene, human, seed)
-    if world is not None:
-        from hardware.mujoco import devices as mj
-
-        makers = {
-            "arm": lambda c: mj.MujocoArm(world, c["stiffness_n_per_m"],
-                                          c["rotational_stiffness_nm_per_rad"]),
-            "gripper": lambda c: mj.MujocoGripper(world),
-            "ft_sensor": lambda c: mj.MujocoForceTorque(world),
-            "camera": lambda c: mj.MujocoCamera(world, c["name"], c["width"], c["height"]),
-            "wrist_camera": lambda c: mj.MujocoCamera(world, c["name"], c["width"], c["height"],
-                                                      device_name="wrist_camera"),
-            "human": lambda c: mj.MujocoHumanSensor(world),
-        }
-        for name, maker in makers.items():
-            if name in cfg and cfg[name]["backend"] == "mujoco":
-                devices[name] = maker(cfg[name])
-    clock = (lambda: world.time) if world is not None else None  # as HAL.now()
-    if cfg["ft_sensor"]["backend"] == "netft":
-        devices["ft_sensor"] = _netft_sensor(cfg["ft_sensor"], clock)
-    if cfg["arm"]["backend"] == "franka":
-        from hardware.franka.factory import franka_devices
-
-        simulator = getattr(world, "simulator", None)  # a SimWorld: franky-sim serves the arm
-        devices.update(franka_devices(cfg, profile.safety, simulator, devices.get("ft_sensor"),
-                                      clock))
-    if "speech_in" in cfg or "speech_out" in cfg:
-        from hardware.audio import make_speech_input, make_speech_output
-
-        if "speech_in" in cfg:
-            devices["speech_in"] = make_speech_input(cfg["speech_in"], clock=clock)
-        if "speech_out" in cfg:
-            devices["speech_out"] = make_speech_output(cfg["speech_out"], clock=clock)
+    configs = profile.device_configs()
+    world = _world(profile, configs, scene, human, seed)
+    ctx = BuildContext(world=world, safety=profile.safety, devices=configs,
+                       clock=(lambda: world.time) if world is not None else None)  # HAL.now()
+    try:
+        devices = {name: config.make(ctx) for name, config in configs.configs().items()}
+    except BaseException:
+        if world is not None:
+            world.close()
+        raise
     return HAL(profile=profile, world=world, **devices)
 
 
-def _world(profile: Profile, scene, human, seed: int):
+def _world(profile: Profile, configs: Devices, scene, human, seed: int):
     """The simulated world of a profile: our own ``MujocoWorld`` in this process, or, with
     franky-sim as the arm, the world inside franky-sim's process; ``None`` for real devices.
     (With a real arm, MuJoCo cameras and person are stand-ins that do not see the arm.)"""
-    if not profile.uses_mujoco():
+    if not configs.uses_mujoco():
         return None
     from hardware.mujoco.human import HumanConfig
     from hardware.mujoco.scene import DEMO_SCENE
     from hardware.mujoco.world import WorldConfig
 
-    cfg = profile.devices
     config = WorldConfig(
         timestep_s=profile.world["timestep_s"],
         seed=seed,
         max_tcp_speed_mps=profile.safety.max_tcp_speed_mps,
         max_contact_force_n=profile.safety.max_contact_force_n,
-        ft_noise_n=cfg["ft_sensor"].get("noise_n", 0.05),
+        ft_noise_n=getattr(configs.ft_sensor, "noise_n", 0.05),
         depth_noise_m=profile.world["depth_noise_m"],
     )
     scene, human = scene or DEMO_SCENE, human or HumanConfig()
-    if cfg["arm"].get("simulator") == "franky_sim":
+    if getattr(configs.arm, "simulator", None) == "franky_sim":
         from hardware.franka.factory import franky_sim_world
 
-        return franky_sim_world(cfg, config, scene, human)
+        return franky_sim_world(configs.arm, configs.ft_sensor, config, scene, human)
     from hardware.mujoco.world import MujocoWorld
 
     return MujocoWorld(config, scene, human)
-
-
-def _netft_sensor(c: dict, clock=None) -> ForceTorqueSensor:
-    """An ATI Net F/T from its profile fields (``calibration_url: auto``: the sensor's own)."""
-    from hardware.netft import NetFTSensor
-
-    url = c["calibration_url"]
-    if url == "auto":
-        url = f"http://{c['address']}/netftapi2.xml"
-    return NetFTSensor(c["address"], c["port"], counts_per_force=c["counts_per_force"],
-                       counts_per_torque=c["counts_per_torque"], calibration_url=url,
-                       rate_hz=c["rate_hz"], timeout_s=c["timeout_s"], frame=c["frame"],
-                       clock=clock)

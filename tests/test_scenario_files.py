@@ -55,10 +55,22 @@ def test_jitter_moves_objects_reproducibly(tmp_path):
     (lambda d: d["scene"]["objects"][1].update(at=[0.55, 0.12]), "overlaps"),
     (lambda d: d["human"].update(pull_force="strong"), "expected a number"),
     (lambda d: d["expect"].update(outcome="success"), "'success' is not one of"),
-    (lambda d: d.update(events=[{"at": 3, "teleport": True}]), "unknown event"),
-    (lambda d: d.update(dialogue=[{"shout": "hi"}]), "bad entry"),
-    (lambda d: d.update(dialogue=[{"audio": "missing.wav"}]), "no such file"),
+    (lambda d: d.update(events=[{"at": 3, "teleport": True}]),
+     "events[0]: unknown key 'teleport' (allowed: at, estop, human_to)"),
+    (lambda d: d.update(events=[{"at": 3}]), "events[0]: each event is {at: S, estop: true}"),
+    (lambda d: d.update(events=[{"at": -1, "estop": True}]), "events[0].at: -1 is below"),
+    (lambda d: d.update(dialogue=[{"shout": "hi"}]),
+     "dialogue[0]: unknown key 'shout' (allowed: say, audio, silent)"),
+    (lambda d: d.update(dialogue=[{"say": "hi", "silent": True}]), "dialogue[0]: each entry is"),
+    (lambda d: d.update(dialogue=[{"audio": "missing.wav"}]),
+     "dialogue[0].audio: no such file 'missing.wav'"),
     (lambda d: d.pop("human"), "human: missing"),
+    (lambda d: d["human"].update(takes_object="yes"), "human.takes_object: expected true or false"),
+    (lambda d: d["human"].update(position=[0.3]), "human.position: expected a list of 2 numbers"),
+    (lambda d: d.update(seed=1.5), "seed: expected a whole number, got 1.5"),
+    (lambda d: d["scene"]["objects"][0].update(yaw="0"), "scene.objects[0].yaw: expected a number"),
+    (lambda d: d["scene"].update(jitter=0.1), "scene.jitter: 0.1 is above the maximum 0.05"),
+    (lambda d: d.update(scene=[1]), "scene: expected a mapping with keys objects, jitter"),
 ])
 def test_bad_scenarios_name_the_field(tmp_path, mutate, words):
     data = copy.deepcopy(BASE)
@@ -66,7 +78,23 @@ def test_bad_scenarios_name_the_field(tmp_path, mutate, words):
     path = write(tmp_path, data)
     with pytest.raises(ConfigError) as err:
         load_scenario(path)
-    assert str(path) in str(err.value) and words in str(err.value)
+    assert str(err.value).startswith(f"{path}: ") and words in str(err.value)
+    assert "\n" not in str(err.value)
+
+
+def test_a_null_takes_the_default(tmp_path):
+    data = copy.deepcopy(BASE)
+    data.update(events=None, expect=None)
+    data["human"]["pull_force"] = None
+    s = load_scenario(write(tmp_path, data))
+    assert s.events == () and s.expect_outcome == "delivered" and s.human.pull_force_n == 12.0
+
+
+def test_events_are_applied_in_time_order(tmp_path):
+    data = copy.deepcopy(BASE)
+    data["events"] = [{"at": 9, "estop": True}, {"at": 6, "human_to": [0.45, 0.7]}]
+    s = load_scenario(write(tmp_path, data))
+    assert s.events == ({"at": 6.0, "human_to": [0.45, 0.7]}, {"at": 9.0, "estop": True})
 
 
 def test_invalid_yaml_and_missing_file(tmp_path):

@@ -331,8 +331,8 @@ def test_say_empty_text_is_bad_input(cli, capsys) -> None:
 
 
 @pytest.mark.parametrize("config,message", [
-    ({"backend": "telepathy"}, "not one of text, wav, microphone"),
-    ({"backend": "wav", "filez": []}, "unknown key(s) filez"),
+    ({"backend": "telepathy"}, "unknown backend 'telepathy' (allowed: text, wav, microphone)"),
+    ({"backend": "wav", "filez": []}, "unknown key 'filez'"),
     ({"backend": "wav", "engine": "alexa"}, "not one of pocketsphinx"),
     ({"backend": "wav", "engine": "online"}, "online: true"),
     ({"backend": "wav", "warps": "fast"}, "warps"),
@@ -343,7 +343,7 @@ def test_speech_input_config_errors(config, message) -> None:
 
 
 @pytest.mark.parametrize("config,message", [
-    ({"backend": "espeak"}, "not one of console, pyttsx3"),
+    ({"backend": "espeak"}, "unknown backend 'espeak' \\(allowed: console, pyttsx3\\)"),
     ({"backend": "console", "voice": "en"}, "unknown key"),
     ({"backend": "pyttsx3", "rate_wpm": 5}, "rate_wpm"),
     ({"backend": "console", "stream": "printer"}, "stream"),

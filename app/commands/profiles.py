@@ -1,4 +1,5 @@
-"""``handover profiles``: list the profiles and whether each validates."""
+"""``handover profiles``: list the profiles and whether each validates; ``--schema``: the JSON
+Schema of profile files (or of scenario files) that editors check them with."""
 
 from __future__ import annotations
 
@@ -9,12 +10,20 @@ from hardware.profile import DEFAULT_PROFILE, list_profiles, load_profile
 
 
 def register(sub) -> None:
-    p = sub.add_parser("profiles", help="list hardware profiles: valid, invalid or a template to fill in")
+    p = sub.add_parser("profiles",
+                       help="list hardware profiles: valid, invalid or a template to fill in")
     p.add_argument("--json", action="store_true", help="one JSON object per profile")
+    p.add_argument("--schema", nargs="?", const="profile", choices=("profile", "scenario"),
+                   help="print the JSON Schema of profile files (or of scenario files) instead")
     p.set_defaults(func=run)
 
 
 def run(args) -> int:
+    if args.schema:
+        from app.schemas import schema_text
+
+        print(schema_text(args.schema), end="")
+        return 0
     for path in list_profiles():
         try:
             profile = load_profile(str(path))
