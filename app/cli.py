@@ -20,6 +20,7 @@ COMMAND_MODULES = [
     "app.commands.say",
     "app.commands.run",
     "app.commands.console",
+    "app.commands.tree",
 ]
 
 

@@ -18,7 +18,7 @@ from behaviors.safety.behaviour import press_estop
 from hardware.hal import build_hal
 from hardware.interfaces import HardwareError
 from hardware.profile import Profile
-from trees.handover import create_pick_and_handover_tree
+from trees import load_tree
 
 MAX_SIM_S = 150.0
 SETTLE_S = 1.0  # after the tree ends, let the world settle before it is scored
@@ -41,8 +41,9 @@ def scenario_profile(profile: Profile, scenario: Scenario) -> Profile:
 
 
 def run_scenario(scenario: Scenario, profile: Profile, seed: int | None = None,
-                 record_dir: Path = Path("runs"), progress: Callable[[str], None] | None = None
-                 ) -> dict:
+                 record_dir: Path = Path("runs"), progress: Callable[[str], None] | None = None,
+                 tree: Path | None = None) -> dict:
+    """One run of ``scenario``; ``tree``: a tree file (the product's tree by default)."""
     seed = scenario.seed if seed is None else seed
     reset_blackboard()
     profile = scenario_profile(profile, scenario)
@@ -62,7 +63,7 @@ def run_scenario(scenario: Scenario, profile: Profile, seed: int | None = None,
     runner = None
     try:
         hal.connect()
-        runner = TreeRunner(create_pick_and_handover_tree(), hal, record)
+        runner = TreeRunner(load_tree(tree), hal, record)
         events = list(scenario.events)
         last_status: dict[str, str] = {}
         max_force, min_dist = 0.0, None

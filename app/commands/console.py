@@ -18,6 +18,8 @@ def register(sub) -> None:
     p.add_argument("--rate", type=float, default=1.0,
                    help="sim time per wall second (default 1: real time)")
     p.add_argument("--record-dir", default="runs", help="where run records go (default runs/)")
+    p.add_argument("--tree", default=None, metavar="FILE",
+                   help="a tree file, BehaviorTree.CPP v4 XML (default: the product's tree)")
     p.set_defaults(func=run)
 
 
@@ -32,11 +34,20 @@ def run(args) -> int:
         scenario = load_scenario(args.scenario)
     if not 0.1 <= args.rate <= 20:
         raise BadInput(f"--rate: expected 0.1 to 20, got {args.rate}")
+    from app.commands.tree import tree_file
+
+    tree = tree_file(args.tree, "handover console")
     os.environ.setdefault("MUJOCO_GL", "egl")
     from app.console.app import HandoverConsole
     from app.console.driver import default_session_factory
 
-    factory = default_session_factory(rate=args.rate, record_dir=Path(args.record_dir),
-                                      seed=args.seed)
+    sessions = default_session_factory(rate=args.rate, record_dir=Path(args.record_dir),
+                                       seed=args.seed)
+
+    def factory(profile, scenario):  # every session (a profile switch makes one) runs that tree
+        session = sessions(profile, scenario)
+        session.tree_file = tree
+        return session
+
     HandoverConsole(profile, scenario, factory, records_dir=args.record_dir).run()
     return 0

@@ -31,7 +31,7 @@ from hardware.audio.inputs import TextSpeechInput
 from hardware.hal import HAL, build_hal
 from hardware.interfaces import CommandRejected, HardwareError, Heard, MotionStatus
 from hardware.profile import Profile
-from trees.handover import create_pick_and_handover_tree
+from trees import load_tree
 
 OPERATOR = "operator (console)"
 FT_WINDOW_S = 10.0  # the F/T plot shows this much history
@@ -350,7 +350,9 @@ class Session:
     ``pacing``: ``realtime`` (the world steps itself at ``rate`` x wall time, the console ticks
     at 50 Hz wall) or ``lockstep`` (every tick advances sim time by one period, deterministic;
     at most ``rate`` x wall time, or as fast as the CPU allows with ``rate=None``; tests use
-    it)."""
+    it). Each run builds a fresh tree from ``tree_file`` (None: the product's tree)."""
+
+    tree_file: Path | None = None
 
     def __init__(self, profile: Profile, scenario: Scenario | None = None, seed: int | None = None,
                  pacing: str = "realtime", rate: float | None = 1.0,
@@ -479,7 +481,7 @@ class Session:
         # py_trees' setup timeout raises through a signal handler, which only the main thread
         # may install: the tree is set up there (it takes milliseconds; devices are already up)
         self.runner = self.in_main_thread(
-            lambda: TreeRunner(create_pick_and_handover_tree(), hal, record, period))
+            lambda: TreeRunner(load_tree(self.tree_file), hal, record, period))
         board = safety_board()
         if keep or self._estop_presses != presses:
             self.estop_latched = True

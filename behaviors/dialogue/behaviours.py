@@ -31,7 +31,6 @@ from typing import Any
 import py_trees
 from py_trees.common import Access, Status
 
-from behaviors.dialogue.parse import Parse, parse
 from behaviors.dialogue.resolve import (
     AMBIGUOUS,
     NOT_FOUND,
@@ -43,6 +42,8 @@ from behaviors.dialogue.resolve import (
     reply_to,
     resolve,
 )
+from behaviors.dialogue.texts import COMPOSERS
+from language.parse import Parse, parse
 
 STOP_KEY = "/safety/stop_requested"
 TURNS_KEY = "/dialogue/turns"
@@ -529,26 +530,31 @@ class Confirm(_DialogueBehaviour):
 
 
 class Say(_DialogueBehaviour):
-    """Say a sentence: ``text``, or the string at blackboard ``text_key``, or ``make_text(bb)``.
+    """Say a sentence: ``text``, or the string at blackboard ``text_key``, or the one the
+    composer named ``compose`` makes from the blackboard (``behaviors.dialogue.texts``).
     SUCCESS when said (at once with ``wait=False``); FAILURE when interrupted."""
 
     def __init__(self, name: str = "Say", text: str | None = None, text_key: str | None = None,
-                 make_text: Callable[[Any], str] | None = None, wait: bool = True,
+                 compose: str | None = None, wait: bool = True,
                  objects_key: str = OBJECTS_KEY) -> None:
         super().__init__(name, objects_key)
-        if text is None and text_key is None and make_text is None:
-            raise ValueError("Say needs text, text_key or make_text")
-        self.text, self.text_key, self.make_text, self.wait = text, text_key, make_text, wait
-        if text_key:
-            self.bb.register_key(key=text_key, access=Access.READ)
+        if text is None and text_key is None and compose is None:
+            raise ValueError("Say needs text, text_key or compose")
+        if compose is not None and compose not in COMPOSERS:
+            raise ValueError(f"compose must be one of {', '.join(COMPOSERS)}, not {compose!r}")
+        self.text, self.text_key, self.compose, self.wait = text, text_key, compose, wait
+        reads = ([text_key] if text_key else []) + list(COMPOSERS[compose].reads if compose else [])
+        for key in reads:
+            if key not in self.bb.write:
+                self.bb.register_key(key=key, access=Access.READ)
         self._saying = False
 
     def initialise(self) -> None:
         text = self.text
         if self.text_key:
             text = self._get(self.text_key, None)
-        if self.make_text:
-            text = self.make_text(self.bb)
+        if self.compose:
+            text = COMPOSERS[self.compose].compose(self._get)
         self._text = str(text or "")
         self._saying = bool(self._text)
         if self._saying:

@@ -183,9 +183,3 @@ class SpeedAndSeparation(py_trees.behaviour.Behaviour):
 def _log(board, hal, kind: str, message: str) -> None:
     board.get("/safety/status").events.append(SafetyEvent(hal.now(), kind, message))
 
-
-def create_safety_guard() -> py_trees.composites.Sequence:
-    """The guard: evaluated first on every tick (memory=False)."""
-    guard = py_trees.composites.Sequence("Safety", memory=False)
-    guard.add_children([EmergencyStop(), ContactForceLimit(), SpeedAndSeparation()])
-    return guard
