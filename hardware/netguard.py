@@ -19,6 +19,9 @@ from hardware.interfaces import ConnectionFailed
 
 ENV = "HANDOVER_LOOPBACK_ONLY"
 _installed = False
+#: (event, host) of every operation refused in this process: a library may swallow the error
+#: (``socket.getfqdn`` does), so tests look here too
+refusals: list[tuple[str, object]] = []
 
 
 def loopback_only() -> bool:
@@ -61,6 +64,10 @@ def _leaves_machine(event: str, args: tuple) -> object | None:
         return None if host is None or is_loopback(host) else host
     if event in ("socket.gethostbyname", "socket.gethostbyname_ex"):
         return None if is_loopback(args[0]) else args[0]
+    if event == "socket.gethostbyaddr":  # a reverse lookup asks DNS, even for 127.x
+        return args[0]
+    if event == "socket.getnameinfo":  # (sockaddr,): the flags are not audited
+        return None if is_loopback(args[0][0]) else args[0][0]
     return None
 
 
@@ -69,6 +76,7 @@ def _hook(event: str, args: tuple) -> None:
         return
     host = _leaves_machine(event, args)
     if host is not None:
+        refusals.append((event, host))
         raise PermissionError(f"{ENV}=1: refused {event.removeprefix('socket.')} to {host} "
                               "(only 127.0.0.0/8 is allowed)")
 

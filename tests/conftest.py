@@ -17,10 +17,31 @@ from hardware import netguard  # noqa: E402
 
 netguard.install_guard()
 
+
+def pytest_sessionfinish(session, exitstatus):
+    """A refused attempt to leave the machine fails the run, even where a library swallowed
+    the error (tests/test_loopback.py forgets the ones it provokes)."""
+    if netguard.refusals:
+        print(f"\nloopback-only: refused {len(netguard.refusals)} attempt(s) to leave "
+              f"127.0.0.0/8: {netguard.refusals[:5]}")
+        session.exitstatus = 1
+
 REPO = Path(__file__).resolve().parents[1]
 # ../shared beside the checkout when it is there; otherwise the copies kept in the repo
 # (scenarios/ mirrors ../shared/scenarios, checked by test_scenario_files)
 SHARED = REPO.parent / "shared" if (REPO.parent / "shared" / "scenarios").is_dir() else REPO
+
+
+def wait_for(predicate, timeout_s: float = 1.0, poll_s: float = 0.002) -> bool:
+    """Wait (wall time) until ``predicate()`` holds or ``timeout_s`` passed."""
+    import time
+
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(poll_s)
+    return predicate()
 
 
 def wait_until(hal, predicate, timeout_s: float, step_s: float = 0.01) -> bool:

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from conftest import REPO, franka_sim_profile, lab_profile_on_loopback
+from conftest import REPO, franka_sim_profile, lab_profile_on_loopback, wait_for
 
 from hardware.config import ConfigError
 from hardware.franka.devices import FrankaArm
@@ -25,15 +25,6 @@ def top_down(x: float, y: float, z: float) -> np.ndarray:
     pose[:3, :3] = np.diag([1.0, -1.0, -1.0])
     pose[:3, 3] = (x, y, z)
     return pose
-
-
-def wait_for(predicate, timeout_s: float) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.01)
-    return predicate()
 
 
 def sim_processes(host: str) -> list[str]:

@@ -43,6 +43,15 @@ def test_the_suite_runs_in_loopback_only_mode():
     assert netguard.loopback_only()
 
 
+@pytest.fixture(autouse=True)
+def forget_provoked_refusals():
+    """The refusals a test here provokes on purpose are not the suite's (conftest fails the
+    run on any other)."""
+    before = len(netguard.refusals)
+    yield
+    del netguard.refusals[before:]
+
+
 @pytest.mark.parametrize("event, args", [
     ("socket.connect", ("192.0.2.7", 49152)),
     ("socket.sendto", ("198.51.100.3", 49152)),
@@ -94,3 +103,24 @@ def test_drivers_refuse_a_lab_address_before_opening_any_socket(monkeypatch):
 def test_ci_runs_in_loopback_only_mode():
     ci = (REPO / ".ci" / "run").read_text()
     assert "export HANDOVER_LOOPBACK_ONLY=1" in ci and "make test" in ci
+
+
+def test_reverse_lookups_are_refused_even_of_loopback_addresses():
+    # a reverse lookup of 127.x that /etc/hosts does not answer goes to the DNS server
+    with pytest.raises(PermissionError, match="gethostbyaddr to 127.163.31.230"):
+        sys.audit("socket.gethostbyaddr", "127.163.31.230")
+    assert socket.getfqdn("127.163.31.230") == "127.163.31.230"  # refused, so not resolved
+
+
+def test_the_netft_emulator_serves_its_calibration_without_a_name_lookup():
+    """http.server's own server_bind asks DNS for the server's name (socket.getfqdn, which
+    swallows the guard's refusal): that query left the machine from every franka_sim run
+    before the emulator named itself."""
+    import urllib.request
+
+    from hardware.netft.emulator import RDTEmulator
+
+    with RDTEmulator(lambda: [0.0] * 6, "127.0.0.1", 0, rate_hz=100.0) as emu:
+        with urllib.request.urlopen(emu.http_url, timeout=2) as resp:
+            assert b"cfgcpf" in resp.read()
+    assert netguard.refusals == []

@@ -9,6 +9,7 @@ import time
 
 import numpy as np
 import pytest
+from conftest import wait_for
 
 from hardware.interfaces import ConnectionFailed, DeviceFault, DeviceNotConnected
 from hardware.netft import NetFTSensor
@@ -35,15 +36,6 @@ class Source:
 
     def __call__(self) -> list[float]:
         return list(self.values)
-
-
-def wait_for(predicate, timeout_s: float = 1.0) -> bool:
-    deadline = time.monotonic() + timeout_s
-    while time.monotonic() < deadline:
-        if predicate():
-            return True
-        time.sleep(0.002)
-    return predicate()
 
 
 @pytest.fixture

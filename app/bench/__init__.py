@@ -46,3 +46,22 @@ def percentile(values, q: float) -> float:
     import numpy as np
 
     return float(np.percentile(np.asarray(values, dtype=float), q))
+
+
+def try_place(rng, kind: str, placed: list, area_x: tuple[float, float],
+              area_y: tuple[float, float], gap_m: float, tries: int):
+    """An ``ObjectPlacement`` of ``kind`` (random colour and yaw) in the area, clear of every
+    placed object by ``gap_m``; None when ``tries`` random spots all touch one."""
+    import math
+
+    from hardware.mujoco.objects import FOOTPRINT_M
+    from hardware.mujoco.scene import ObjectPlacement
+    from language.vocabulary import COLORS
+
+    for _ in range(tries):
+        x, y = rng.uniform(*area_x), rng.uniform(*area_y)
+        if all(math.hypot(x - p.x, y - p.y) >= FOOTPRINT_M[kind] + FOOTPRINT_M[p.kind] + gap_m
+               for p in placed):
+            return ObjectPlacement(kind, str(rng.choice(COLORS)), float(x), float(y),
+                                   float(rng.uniform(0, 2 * math.pi)))
+    return None

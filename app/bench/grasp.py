@@ -24,7 +24,6 @@ success without the re-perception round.
 from __future__ import annotations
 
 import dataclasses
-import math
 import sys
 import time
 
@@ -37,11 +36,11 @@ from behaviors.grasp.behaviour import ATTEMPTS_KEY, REPERCEIVE_KEY, grasp_subtre
 from behaviors.grasp.naive import plan_grasps_naive
 from behaviors.perception import perceive
 from behaviors.perception.cloud import estimate_normals
-from app.bench import Result, percentile
+from app.bench import Result, percentile, try_place
 from hardware.hal import build_hal
 from hardware.mujoco.scene import CameraSpec, ObjectPlacement, SceneSpec
 from hardware.profile import load_profile
-from language.vocabulary import COLORS, KINDS
+from language.vocabulary import KINDS
 
 SEED = 31
 SINGLE_SCENES = 100
@@ -57,7 +56,6 @@ GAP_M = 0.02
 MATCH_M = 0.04
 PLACE_X = (0.36, 0.71)
 PLACE_Y = (-0.31, 0.31)
-FOOTPRINT_M = {"cup": 0.058, "ball": 0.032, "box": 0.043, "bottle": 0.030, "can": 0.033}
 PLANNERS = ("antipodal", "naive")
 
 
@@ -67,13 +65,9 @@ PLANNERS = ("antipodal", "naive")
 def _place(rng: np.random.Generator, kinds: list[str]) -> tuple[ObjectPlacement, ...]:
     placed: list[ObjectPlacement] = []
     for kind in kinds:
-        for _ in range(500):
-            x, y = rng.uniform(*PLACE_X), rng.uniform(*PLACE_Y)
-            if all(math.hypot(x - p.x, y - p.y) >= FOOTPRINT_M[kind] + FOOTPRINT_M[p.kind] + GAP_M
-                   for p in placed):
-                placed.append(ObjectPlacement(kind, str(rng.choice(COLORS)), float(x), float(y),
-                                              float(rng.uniform(0, 2 * math.pi))))
-                break
+        spot = try_place(rng, kind, placed, PLACE_X, PLACE_Y, GAP_M, tries=500)
+        if spot is not None:
+            placed.append(spot)
     return tuple(placed)
 
 

@@ -22,20 +22,19 @@ time) of the runs are reported beside it.
 
 from __future__ import annotations
 
-import math
 import time
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 from behaviors.perception import perceive
-from app.bench import Result, percentile
+from app.bench import Result, percentile, try_place
 from hardware.hal import build_hal
 from hardware.mujoco.human import HumanConfig
 from hardware.mujoco.objects import SPECS
 from hardware.mujoco.scene import ObjectPlacement, SceneSpec
 from hardware.profile import load_profile
-from language.vocabulary import COLORS, KINDS
+from language.vocabulary import KINDS
 
 SCENES = 120
 SEED = 2024
@@ -44,8 +43,6 @@ MATCH_M = 0.05
 TIMING_REPEATS = 3
 PLACE_X = (0.35, 0.72)
 PLACE_Y = (-0.32, 0.32)
-# footprint radius in the table plane, a cup's handle included
-FOOTPRINT_M = {"cup": 0.058, "ball": 0.032, "box": 0.043, "bottle": 0.030, "can": 0.033}
 
 
 def random_scene(rng: np.random.Generator, n_objects: int | None = None) -> SceneSpec:
@@ -53,16 +50,11 @@ def random_scene(rng: np.random.Generator, n_objects: int | None = None) -> Scen
     n = int(rng.integers(1, 6)) if n_objects is None else n_objects
     placed: list[ObjectPlacement] = []
     while len(placed) < n:
-        kind = str(rng.choice(KINDS))
-        for _ in range(200):
-            x, y = rng.uniform(*PLACE_X), rng.uniform(*PLACE_Y)
-            if all(math.hypot(x - p.x, y - p.y) >= FOOTPRINT_M[kind] + FOOTPRINT_M[p.kind] + GAP_M
-                   for p in placed):
-                placed.append(ObjectPlacement(kind, str(rng.choice(COLORS)), float(x), float(y),
-                                              float(rng.uniform(0, 2 * math.pi))))
-                break
-        else:
+        spot = try_place(rng, str(rng.choice(KINDS)), placed, PLACE_X, PLACE_Y, GAP_M,
+                         tries=200)
+        if spot is None:
             break  # the table is full: a smaller scene
+        placed.append(spot)
     human_xy = (float(rng.uniform(0.2, 0.5)), float(rng.uniform(0.70, 0.80)))
     return SceneSpec(objects=tuple(placed), human_xy=human_xy)
 

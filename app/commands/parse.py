@@ -69,8 +69,13 @@ def register(subparsers) -> None:
     p = subparsers.add_parser("parse", help="parse one utterance into intent and slots",
                               description=description)
     p.add_argument("text", help="the utterance, e.g. 'bring me the red cup'")
+    add_table_and_json_options(p)
+    p.set_defaults(func=run)
+
+
+def add_table_and_json_options(p) -> None:
+    """``--objects`` and ``--json``, as parse and transcribe take them."""
     p.add_argument("--objects", default=None,
                    help="objects on the table, 'red cup, blue ball' ('-' for none), to resolve "
                         "the request against; without it the utterance is parsed alone")
     p.add_argument("--json", action="store_true", help="one JSON object on stdout")
-    p.set_defaults(func=run)

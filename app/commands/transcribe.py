@@ -5,7 +5,12 @@ from __future__ import annotations
 
 import argparse
 
-from app.commands.parse import objects_arg, print_result, understand
+from app.commands.parse import (
+    add_table_and_json_options,
+    objects_arg,
+    print_result,
+    understand,
+)
 from app.errors import BadInput
 from hardware.audio.engines import ENGINES, make_engine
 from hardware.audio.wavio import AudioFileError, read_wav
@@ -44,11 +49,8 @@ def register(subparsers) -> None:
     p = subparsers.add_parser("transcribe", help="recognise a WAV file offline, then parse it",
                               description=description)
     p.add_argument("wav", help="a WAV file (PCM, 8-192 kHz; resampled to 16 kHz)")
-    p.add_argument("--objects", default=None,
-                   help="objects on the table, 'red cup, blue ball' ('-' for none), to resolve "
-                        "the request against")
     p.add_argument("--engine", default="pocketsphinx", choices=[e for e in ENGINES
                                                                if e != "online"],
                    help="speech engine (default: pocketsphinx grammar)")
-    p.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    add_table_and_json_options(p)
     p.set_defaults(func=run)

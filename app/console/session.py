@@ -9,6 +9,7 @@ run record).
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import math
@@ -436,16 +437,12 @@ class Session:
         """Stop whatever runs, close the record, disconnect every device."""
         self.stop_clock()
         if self.runner is not None:
-            try:
+            with contextlib.suppress(HardwareError):  # closing: the rest must still close
                 self.runner.shutdown()
-            except HardwareError:
-                pass
         self._close_record()
         if self.microphone is not None:
-            try:
+            with contextlib.suppress(HardwareError):
                 self.microphone.disconnect()
-            except HardwareError:
-                pass
             self.microphone = None
         if self.hal is not None:
             hal, self.hal = self.hal, None

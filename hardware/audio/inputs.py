@@ -13,6 +13,7 @@ import threading
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 from hardware.audio.engines import Engine
 from hardware.audio.wavio import AudioFileError, read_wav
@@ -67,6 +68,44 @@ class _Base(SpeechInput):
             raise ValueError(f"unknown speech context {expecting!r} "
                              f"(allowed: {', '.join(CONTEXTS)})")
         self._context = expecting
+
+    def _warm_up_engine(self) -> None:
+        """Load the speech engine's model now, so the first listen does not wait for it."""
+        if hasattr(self.engine, "warm_up"):
+            try:
+                self.engine.warm_up()
+            except ConnectionFailed:
+                raise
+            except Exception as exc:  # noqa: BLE001 - vendor load errors
+                raise ConnectionFailed(f"{self.name}: speech engine failed to load: "
+                                       f"{exc}") from None
+
+    def _decode_in_worker(self, capture: Callable[[], Any]) -> None:
+        """Capture and decode in a worker thread: ``capture()`` returns the 16 kHz PCM to
+        decode, or a ``Heard`` (a timeout) to report as it is."""
+        engine, vocab, context = self.engine, list(self._vocabulary), self._context
+
+        def job() -> Heard:
+            pcm = capture()
+            if isinstance(pcm, Heard):
+                return pcm
+            self._prime(engine, vocab, context)
+            return engine.recognize(pcm)
+
+        self._worker = _Worker(job)
+
+    def _collect(self, worker: _Worker) -> Heard | None:
+        """The result of a finished decoding ``worker`` (its error as DeviceFault); None while
+        it still runs."""
+        if worker.thread.is_alive():
+            return None
+        self._worker = None
+        if isinstance(worker.error, AudioFileError):
+            raise DeviceFault(str(worker.error))
+        if worker.error is not None:
+            raise DeviceFault(f"{self.name}: {worker.error}")
+        self._result = worker.result
+        return self._result
 
     def _prime(self, engine: Engine, vocabulary: list[str], context: str | None) -> None:
         """Give the engine the table's words and the dialogue's context before decoding."""
@@ -195,13 +234,7 @@ class WavSpeechInput(_Base):
         self._files.append(path)
 
     def connect(self) -> None:
-        if hasattr(self.engine, "warm_up"):
-            try:
-                self.engine.warm_up()
-            except ConnectionFailed:
-                raise
-            except Exception as exc:  # noqa: BLE001 - vendor load errors
-                raise ConnectionFailed(f"{self.name}: speech engine failed to load: {exc}") from None
+        self._warm_up_engine()
         super().connect()
 
     def listen(self, timeout_s: float) -> None:
@@ -212,14 +245,7 @@ class WavSpeechInput(_Base):
         if path is None:
             self._worker = None
             return
-        vocab, context = list(self._vocabulary), self._context
-
-        def job() -> Heard:
-            pcm, _ = read_wav(path)
-            self._prime(self.engine, vocab, context)
-            return self.engine.recognize(pcm)
-
-        self._worker = _Worker(job)
+        self._decode_in_worker(lambda: read_wav(path)[0])
 
     def poll(self) -> Heard | None:
         self._check()
@@ -231,15 +257,7 @@ class WavSpeechInput(_Base):
                 self._result = timeout_heard()
                 self._deadline = None
             return self._result
-        if w.thread.is_alive():
-            return None
-        self._worker = None
-        if isinstance(w.error, AudioFileError):
-            raise DeviceFault(str(w.error))
-        if w.error is not None:
-            raise DeviceFault(f"{self.name}: {w.error}")
-        self._result = w.result
-        return self._result
+        return self._collect(w)
 
     def cancel(self) -> None:
         super().cancel()
@@ -291,14 +309,7 @@ class MicrophoneSpeechInput(_Base):
                 rec.adjust_for_ambient_noise(source, duration=self.calibrate_s)
         except HardwareError as exc:
             raise ConnectionFailed(f"{self.name}: {exc}") from None
-        if hasattr(self.engine, "warm_up"):
-            try:
-                self.engine.warm_up()
-            except ConnectionFailed:
-                raise
-            except Exception as exc:  # noqa: BLE001 - vendor load errors
-                raise ConnectionFailed(f"{self.name}: speech engine failed to load: "
-                                       f"{exc}") from None
+        self._warm_up_engine()
         self._sd, self._device, self._recognizer = sd, device, rec
         super().connect()
 
@@ -317,9 +328,7 @@ class MicrophoneSpeechInput(_Base):
 
         rec, (index, _, rate) = self._recognizer, self._device
         source = self._source = SoundDeviceSource(self._sd, index, rate)
-        vocab, context = list(self._vocabulary), self._context
-
-        def job() -> Heard:
+        def capture():
             import numpy as np
 
             try:
@@ -328,24 +337,15 @@ class MicrophoneSpeechInput(_Base):
                                        phrase_time_limit=self.phrase_limit_s)
             except sr.WaitTimeoutError:
                 return timeout_heard()
-            pcm = np.frombuffer(audio.get_raw_data(convert_rate=16000, convert_width=2), "<i2")
-            self._prime(self.engine, vocab, context)
-            return self.engine.recognize(pcm)
+            return np.frombuffer(audio.get_raw_data(convert_rate=16000, convert_width=2), "<i2")
 
-        self._worker = _Worker(job)
+        self._decode_in_worker(capture)
 
     def poll(self) -> Heard | None:
         self._check()
         if self._result is not None:
             return self._result
-        w = self._worker
-        if w is None or w.thread.is_alive():
-            return None
-        self._worker = None
-        if w.error is not None:
-            raise DeviceFault(f"{self.name}: {w.error}")
-        self._result = w.result
-        return self._result
+        return None if self._worker is None else self._collect(self._worker)
 
     def cancel(self) -> None:
         super().cancel()

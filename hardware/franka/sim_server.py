@@ -151,6 +151,9 @@ class Link:
 def main() -> None:
     import os
 
+    from hardware.netguard import install_guard
+
+    install_guard()  # the parent's loopback-only mode holds in this process too
     config = json.loads(sys.argv[1])
     os.environ.setdefault("MUJOCO_GL", "egl")
     import franky_sim

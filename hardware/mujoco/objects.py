@@ -19,6 +19,11 @@ RGBA = {
 }
 
 
+# footprint radius in the table plane, a cup's handle included: objects this far apart (plus
+# a gap) do not touch
+FOOTPRINT_M = {"cup": 0.058, "ball": 0.032, "box": 0.043, "bottle": 0.030, "can": 0.033}
+
+
 @dataclass(frozen=True)
 class ObjectSpec:
     kind: str

@@ -16,6 +16,7 @@ import threading
 import time
 import urllib.parse
 from collections.abc import Callable, Sequence
+import socketserver
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 from typing import Self
 
@@ -33,6 +34,16 @@ from hardware.netft.protocol import (
 
 WrenchSource = Callable[[], Sequence[float]]  # Fx Fy Fz in N, Tx Ty Tz in N·m
 MAX_CATCH_UP = 20  # records sent at once when the emulator fell behind its schedule
+
+
+
+class _LocalHTTPServer(ThreadingHTTPServer):
+    """An HTTP server that names itself by its address: ``HTTPServer.server_bind`` looks its
+    own address up in DNS (``socket.getfqdn``), a query that would leave the machine."""
+
+    def server_bind(self) -> None:
+        socketserver.TCPServer.server_bind(self)
+        self.server_name, self.server_port = str(self.server_address[0]), self.server_address[1]
 
 
 class RDTEmulator:
@@ -85,7 +96,7 @@ class RDTEmulator:
         self._thread = threading.Thread(target=self._serve, name="rdt-emulator", daemon=True)
         self._thread.start()
         if self._http_port is not None:
-            self._http = ThreadingHTTPServer((self.host, self._http_port), self._handler())
+            self._http = _LocalHTTPServer((self.host, self._http_port), self._handler())
             self._http.daemon_threads = True
             self._http_thread = threading.Thread(target=self._http.serve_forever,
                                                  kwargs={"poll_interval": 0.05},
@@ -321,6 +332,10 @@ def main(argv: list[str] | None = None) -> None:
     import argparse
     import signal
     import sys
+
+    from hardware.netguard import install_guard
+
+    install_guard()  # loopback-only mode (tests) holds in this process too
 
     parser = argparse.ArgumentParser(description=main.__doc__)
     parser.add_argument("--host", default="127.0.0.1")
