@@ -9,6 +9,7 @@ import numpy as np
 import py_trees
 from py_trees.common import Access, Status
 
+from behaviors.work import fails_on_hardware_error
 from hardware.interfaces import HardwareError, MotionStatus
 
 GRASP_KEY = "/grasp/active"  # the Grasp that holds the object (written by ExecuteGrasp)
@@ -21,6 +22,7 @@ TARGETS = {  # name: what the arm moves to
 }
 
 
+@fails_on_hardware_error
 class MoveArm(py_trees.behaviour.Behaviour):
     """SUCCESS when the TCP reached the target pose, FAILURE when the motion failed, was
     stopped, or there is no target; the motion is stopped if the behaviour is cancelled."""

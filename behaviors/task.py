@@ -7,6 +7,8 @@ import numpy as np
 import py_trees
 from py_trees.common import Access, Status
 
+from behaviors.work import fails_on_hardware_error
+
 CONFIRMED_KEY = "/dialogue/target"
 TARGET_KEY = "/task/target"
 OBJECTS_KEY = "/perception/objects"
@@ -55,6 +57,7 @@ class RelocateTarget(py_trees.behaviour.Behaviour):
         return Status.SUCCESS
 
 
+@fails_on_hardware_error
 class HoldingSomething(py_trees.behaviour.Behaviour):
     """SUCCESS when the gripper holds an object (so recovery must put it down)."""
 

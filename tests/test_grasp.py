@@ -33,6 +33,7 @@ from behaviors.grasp.ik import IKSolver
 from behaviors.grasp.naive import pca_normals_all_pairs, plan_grasps_naive
 from behaviors.grasp.types import GraspPlan
 from behaviors.perception.types import DetectedObject
+from behaviors.work import wait_for_background_work
 from hardware.interfaces import MotionStatus
 from hardware.mujoco.scene import ObjectPlacement
 
@@ -293,6 +294,15 @@ def board():
     py_trees.blackboard.Blackboard.clear()
 
 
+def tick_planned(behaviour) -> None:
+    """Tick; the planner runs in the background: wait for it (as the lockstep runner does),
+    then tick again for its result."""
+    behaviour.tick_once()
+    if behaviour.status == Status.RUNNING:
+        wait_for_background_work()
+        behaviour.tick_once()
+
+
 def perceived(hal):
     from behaviors.perception import perceive
 
@@ -306,6 +316,7 @@ def tick_until_done(hal, root, max_sim_s: float = 40.0, step_s: float = 0.05) ->
     t0 = hal.now()
     while hal.now() - t0 < max_sim_s:
         root.tick_once()
+        wait_for_background_work()  # as the runner does in lockstep
         leaf = root.children[-1] if root.children else root
         if leaf.feedback_message and (not seen or seen[-1] != leaf.feedback_message):
             seen.append(leaf.feedback_message)
@@ -326,6 +337,10 @@ def test_plan_and_execute_lift_a_box(make_hal, board):
     plan_b, exec_b = root.children
     start_z = hal.world.object_truth()[0]["position"][2]
 
+    root.tick_once()
+    assert plan_b.status == Status.RUNNING and exec_b.status == Status.INVALID
+    assert plan_b.feedback_message.startswith("planning")  # in the background: no wait
+    wait_for_background_work()
     root.tick_once()
     assert plan_b.status == Status.SUCCESS
     assert plan_b.feedback_message.startswith("green box: ") and "grasps" in plan_b.feedback_message
@@ -356,7 +371,7 @@ def test_an_empty_plan_fails_with_its_reason(make_hal, board):
     root = grasp_subtree()
     py_trees.trees.setup(root, hal=hal)
     home = hal.arm.ee_pose()
-    root.tick_once()
+    tick_planned(root)
     plan_b, exec_b = root.children
     assert root.status == Status.FAILURE and plan_b.status == Status.FAILURE
     assert "no grasp: too wide" in plan_b.feedback_message
@@ -381,7 +396,7 @@ def test_an_unreachable_object_fails_planning(make_hal, board):
     board.set(OBJECTS_KEY, [can])
     plan_b = PlanGrasp()
     plan_b.setup(hal=hal)
-    plan_b.tick_once()
+    tick_planned(plan_b)
     assert plan_b.status == Status.FAILURE
     assert plan_b.feedback_message.startswith("red can: no grasp:")
     assert "reach" in plan_b.feedback_message
@@ -393,7 +408,7 @@ def test_a_failed_grasp_leads_to_the_next_one(make_hal, board):
     objects = perceived(hal)
     board.set(TARGET_KEY, objects[0])
     board.set(OBJECTS_KEY, objects)
-    PlanGrasp().tick_once()
+    tick_planned(PlanGrasp())
     plan = board.get(PLAN_KEY)
     good = plan.best
     # a deliberately bad first grasp: the same one 6 cm off the box, closing on air
@@ -421,7 +436,7 @@ def test_a_grip_that_slips_is_retried_and_gives_up_after_n_failures(make_hal, bo
     objects = perceived(hal)
     board.set(TARGET_KEY, objects[0])
     board.set(OBJECTS_KEY, objects)
-    PlanGrasp().tick_once()
+    tick_planned(PlanGrasp())
     plan = board.get(PLAN_KEY)
     weak = tuple(dataclasses.replace(g, force_n=1.0) for g in plan.grasps[:2])
     board.set(PLAN_KEY, dataclasses.replace(plan, grasps=weak))
@@ -450,6 +465,7 @@ def test_cancelling_stops_the_arm_and_records_the_attempt(make_hal, board):
     py_trees.trees.setup(root, hal=hal)
     for _ in range(10):
         root.tick_once()
+        wait_for_background_work()
         hal.advance(0.05)
     assert root.status == Status.RUNNING
     assert hal.arm.motion_progress().status == MotionStatus.RUNNING

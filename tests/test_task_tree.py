@@ -7,17 +7,16 @@ import copy
 from pathlib import Path
 
 import numpy as np
-import py_trees
 import pytest
 import yaml
 from conftest import SHARED
 
-from app.runner import TreeRunner, reset_blackboard
+from app.runner import TreeRunner, board, reset_blackboard
 from app.scenario import parse_scenario
 from app.scripted import scenario_profile
 from behaviors.safety.behaviour import press_estop
 from hardware.hal import build_hal
-from hardware.interfaces import MotionStatus
+from hardware.interfaces import DeviceFault, MotionStatus
 from hardware.profile import load_profile
 from trees.handover import create_pick_and_handover_tree
 
@@ -74,7 +73,7 @@ class Harness:
                                          for b in self.snap.behaviours if b.status != "INVALID"))
 
     def board(self, key: str, default=None):
-        return py_trees.blackboard.Blackboard.storage.get(key, default)
+        return board().get(key, default)
 
     def truth(self):
         return self.hal.world.object_truth()
@@ -108,9 +107,12 @@ def robot_said(h: Harness) -> list[str]:
 def test_happy_path_statuses_tick_by_tick(harness):
     h = harness()
     assert h.status_before_first_tick() == "INVALID"
-    h.tick()  # in lockstep the pipeline's result is waited for: seen on the first tick
+    h.tick()  # the pipeline runs in the background: the tick does not wait for it ...
     assert h.snap.root_status == "RUNNING"
     assert h.status("Safety") == "SUCCESS"
+    assert h.status("Perceive the table") == "RUNNING"
+    assert h.status("Listen") == "INVALID"
+    h.tick()  # ... the lockstep runner did, before sim time moved: seen on the next tick
     assert h.status("Perceive the table") == "SUCCESS"
     assert "3 objects" in h.feedback("Perceive the table")
     assert "red cup" in h.feedback("Perceive the table")
@@ -238,3 +240,44 @@ def test_person_in_the_intimate_zone_pauses_then_resumes(harness):
     h.until(lambda: h.status("Carry to the person") == "SUCCESS", 20)
     h.until(lambda: h.runner.done, 40)
     assert h.snap.root_status == "SUCCESS"
+
+
+def freeze(device, name: str) -> None:
+    """The sim device stops answering: every call raises DeviceFault (its message does not
+    name the device; the behaviours must)."""
+    base = type(device)
+
+    def dead(*args, **kwargs):
+        raise DeviceFault("no answer for 0.50 s")
+
+    methods = {m: (lambda self, *a, **k: dead()) for m in
+               ("is_grasped", "width", "is_moving", "open", "grasp", "stop", "read")}
+    device.__class__ = type(f"Frozen{base.__name__}", (base,), methods)
+    assert device.name == name
+
+
+def test_a_device_fault_mid_task_never_escapes_tick(harness):
+    """The gripper stops answering while the arm moves to the first grasp: every tick
+    returns, the grasp fails naming the gripper, recovery asks the gripper whether it holds
+    something (FAILURE, naming it), takes the empty-hands branch, goes home and fails."""
+    h = harness()
+    h.until(lambda: h.status("Execute grasp") == "RUNNING" and h.hal.arm.ee_speed() > 0.05)
+    freeze(h.hal.gripper, "gripper")
+    seen: dict[str, list[tuple[str, str]]] = {}
+    t0 = h.hal.now()
+    while not h.runner.done and h.hal.now() - t0 < 60:
+        h.tick()  # must not raise
+        for b in h.snap.behaviours:
+            if b.status != "INVALID" and (b.status, b.feedback) not in seen.get(b.name, []):
+                seen.setdefault(b.name, []).append((b.status, b.feedback))
+        assert h.status("Emergency stop clear") == "SUCCESS"
+    assert h.runner.done and h.snap.root_status == "FAILURE"
+    assert h.ended("Execute grasp") == "FAILURE"
+    assert "gripper" in h.last["Execute grasp"][1]
+    assert h.ended("Holding something?") == "FAILURE"
+    assert h.last["Holding something?"][1] == "gripper fault: no answer for 0.50 s"
+    assert h.ended("Hands empty") == "SUCCESS" and h.ended("Home") == "SUCCESS"
+    assert h.ended("Task failed") == "FAILURE"
+    attempts = h.board("/grasp/attempts")
+    assert attempts and all(a.outcome == "failed" for a in attempts)
+    assert all("gripper" in a.reason for a in attempts)

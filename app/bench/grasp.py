@@ -37,6 +37,7 @@ from behaviors.grasp.naive import plan_grasps_naive
 from behaviors.perception import perceive
 from behaviors.perception.cloud import estimate_normals
 from app.bench import Result, percentile, try_place
+from behaviors.work import wait_for_background_work
 from hardware.hal import build_hal
 from hardware.mujoco.scene import CameraSpec, ObjectPlacement, SceneSpec
 from hardware.profile import load_profile
@@ -191,6 +192,7 @@ def run_scene(hal, spec: SceneSpec, target: int, planner: str) -> dict:
             root.tick_once()
             if root.status in (Status.SUCCESS, Status.FAILURE):
                 break
+            wait_for_background_work(hal)  # planning runs in a worker: lockstep, as the runner
             hal.advance(TICK_S)
         if root.status == Status.SUCCESS:
             held_reported = True
@@ -198,12 +200,11 @@ def run_scene(hal, spec: SceneSpec, target: int, planner: str) -> dict:
         out["reason"] = root.children[-1].feedback_message or root.children[0].feedback_message
         if root.status == Status.RUNNING:
             out["reason"] = f"still running after {MAX_SIM_S:.0f} s: {out['reason']}"
-        if root.status != Status.FAILURE or not py_trees.blackboard.Blackboard.storage.get(
-                REPERCEIVE_KEY):
+        if root.status != Status.FAILURE or not board().get(REPERCEIVE_KEY):
             root.stop(Status.INVALID)
             break
         root.stop(Status.INVALID)
-    storage = py_trees.blackboard.Blackboard.storage
+    storage = board()
     plan = storage.get("/grasp/plan")
     out["empty_plan"] = plan is not None and not plan.ok
     out["attempts"] = len(storage.get(ATTEMPTS_KEY) or [])
@@ -226,6 +227,7 @@ def success(result: Result, rng: np.random.Generator) -> None:
     singles = single_scenes(rng, SINGLE_SCENES)
     clutter = clutter_scenes(rng, CLUTTER_SCENES)
     hal = build_hal(load_profile("sim"), scene=singles[0][0], seed=SEED)
+    hal.lockstep = True  # sim time stands still while a behaviour's worker runs
     runs: dict[tuple[str, str], list[dict]] = {}
     with hal:
         for group, scenes in (("single", singles), ("clutter", clutter)):

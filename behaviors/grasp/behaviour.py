@@ -14,8 +14,10 @@ Blackboard (absolute keys):
 - ``/grasp/needs_reperceive`` (bool): True when ``ExecuteGrasp`` gave up after its attempts.
 - ``/grasp/active`` (``Grasp`` | None): the grasp that holds the object.
 
-Planning is bounded (tens of milliseconds for the antipodal planner) and runs inside one
-tick, so lockstep runs stay deterministic for a seed.
+Planning (tens of milliseconds for the antipodal planner) runs as a background job on the
+shared worker thread (``behaviors.work``); in lockstep the tick runner waits for it before sim
+time moves on, so a run is the same for a seed. Hardware errors end a behaviour in FAILURE
+(``fails_on_hardware_error``), never escaping ``tick()``.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ from py_trees.common import Access, Status
 from behaviors.grasp.antipodal import PlannerConfig, completed_points, plan_grasps
 from behaviors.grasp.naive import NaiveConfig, plan_grasps_naive
 from behaviors.grasp.types import EXPECTED_MASS_KG, Grasp, GraspAttempt, GraspPlan
+from behaviors.work import BackgroundJob, fails_on_hardware_error, hardware_feedback
 from hardware.interfaces import HardwareError, MotionStatus
 
 TARGET_KEY = "/task/target"
@@ -36,6 +39,7 @@ ATTEMPTS_KEY = "/grasp/attempts"
 REPERCEIVE_KEY = "/grasp/needs_reperceive"
 ACTIVE_KEY = "/grasp/active"
 GRAVITY = 9.81
+PLAN_TIMEOUT_S = 10.0  # a plan that takes longer fails the stage
 SLIDE_M = 0.004  # the fingers closing this much further while held: the object is sliding
 # how near its goal a motion that the arm reports as not reached may end, per stage (m)
 TOLERANCE_M = {"rise": 0.03, "transit": 0.03, "pregrasp": 0.01, "approach": 0.006, "lift": 0.02,
@@ -46,55 +50,97 @@ def _get(board: py_trees.blackboard.Client, key: str):
     return board.get(key) if board.exists(key) else None
 
 
+@fails_on_hardware_error
 class PlanGrasp(py_trees.behaviour.Behaviour):
     """Plans grasps of ``/task/target`` among the other objects and writes ``/grasp/plan``.
-    SUCCESS with at least one grasp; FAILURE (the plan's reason as feedback) otherwise."""
+    The planner runs as a background job (``behaviors.work``) that ``update()`` polls: RUNNING
+    while it plans, SUCCESS with at least one grasp, FAILURE (the plan's reason as feedback)
+    otherwise or when no plan comes within ``timeout_s``."""
 
     def __init__(self, name: str = "Plan grasp", planner: str = "antipodal",
-                 config: PlannerConfig | NaiveConfig | None = None, table_z: float = 0.0) -> None:
+                 config: PlannerConfig | NaiveConfig | None = None, table_z: float = 0.0,
+                 timeout_s: float = PLAN_TIMEOUT_S) -> None:
         super().__init__(name)
         if planner not in ("antipodal", "naive"):
             raise ValueError(f"planner must be 'antipodal' or 'naive', not {planner!r}")
         self.planner, self.config, self.table_z = planner, config, table_z
+        self.timeout_s = timeout_s
         self.board = self.attach_blackboard_client(name=name)
         self.board.register_key(TARGET_KEY, access=Access.READ)
         self.board.register_key(OBJECTS_KEY, access=Access.READ)
         self.board.register_key(PLAN_KEY, access=Access.WRITE)
         self.hal = None
         self.plan: GraspPlan | None = None
+        self._job: BackgroundJob | None = None
 
     def setup(self, **kwargs) -> None:
         self.hal = kwargs.get("hal")
 
     def initialise(self) -> None:
         self.plan = None
+        self._abandon()
+        target = _get(self.board, TARGET_KEY)
+        if target is None:
+            self.feedback_message = "no target object to grasp"
+            return
+        objects = list(_get(self.board, OBJECTS_KEY) or [])
+        viewpoint = self._viewpoint() if self.planner == "naive" else None
+        self._job = BackgroundJob(self._plan_among, target, objects, viewpoint,
+                                  timeout_s=self.timeout_s)
         self.feedback_message = "planning"
 
     def update(self) -> Status:
         if self.plan is None:
-            target = _get(self.board, TARGET_KEY)
-            if target is None:
+            job = self._job
+            if job is None:
                 self.feedback_message = "no target object to grasp"
                 return Status.FAILURE
-            objects = _get(self.board, OBJECTS_KEY) or []
-            # the neighbours, their unseen backs completed like the target's
-            others = [completed_points(o.points, o.normals, o.centroid) for o in objects
-                      if o is not target and getattr(o, "id", None) != target.id]
-            scene = np.vstack(others) if others else np.zeros((0, 3))
-            self.plan = self._plan(target, scene)
+            if not job.done():
+                if job.waited_s > self.timeout_s:
+                    self._abandon()
+                    self.feedback_message = f"no grasp plan within {self.timeout_s:.1f} s"
+                    return Status.FAILURE
+                self.feedback_message = f"planning ({job.waited_s * 1000:.0f} ms)"
+                return Status.RUNNING
+            self._job = None
+            try:
+                self.plan = job.result()
+            except Exception as exc:  # noqa: BLE001 - a planner bug fails the stage, not the tree
+                self.feedback_message = f"planning failed: {type(exc).__name__}: {exc}"
+                return Status.FAILURE
             self.board.set(PLAN_KEY, self.plan)
         self.feedback_message = f"{getattr(self.board.get(TARGET_KEY), 'label', 'object')}: " \
             f"{self.plan.summary()}"
         return Status.SUCCESS if self.plan.ok else Status.FAILURE
 
-    def _plan(self, target, scene: np.ndarray) -> GraspPlan:
+    def terminate(self, new_status: Status) -> None:
+        if new_status == Status.INVALID:
+            self._abandon()
+
+    def _abandon(self) -> None:
+        if self._job is not None:
+            self._job.cancel()
+            self._job = None
+
+    def _viewpoint(self) -> np.ndarray | None:
+        """The table camera's position (the naive planner orients normals towards it)."""
+        if self.hal is None:
+            return None
+        try:
+            return np.asarray(self.hal.camera.pose())[:3, 3]
+        except HardwareError:
+            return None  # the normals then face away from the centroid
+
+    def _plan_among(self, target, objects: list, viewpoint: np.ndarray | None) -> GraspPlan:
+        """The worker's part: the neighbours, their unseen backs completed like the target's,
+        are the obstacles."""
+        others = [completed_points(o.points, o.normals, o.centroid) for o in objects
+                  if o is not target and getattr(o, "id", None) != target.id]
+        scene = np.vstack(others) if others else np.zeros((0, 3))
+        return self._plan(target, scene, viewpoint)
+
+    def _plan(self, target, scene: np.ndarray, viewpoint: np.ndarray | None) -> GraspPlan:
         if self.planner == "naive":
-            viewpoint = None
-            if self.hal is not None:
-                try:
-                    viewpoint = np.asarray(self.hal.camera.pose())[:3, 3]
-                except HardwareError:
-                    viewpoint = None  # the normals then face away from the centroid
             cfg = self.config if isinstance(self.config, NaiveConfig) else NaiveConfig()
             return plan_grasps_naive(target.points, scene, self.table_z, viewpoint, cfg)
         cfg = self.config if isinstance(self.config, PlannerConfig) else PlannerConfig()
@@ -109,6 +155,7 @@ def expected_weight_n(kind: str | None,
     return lo * GRAVITY, hi * GRAVITY
 
 
+@fails_on_hardware_error
 class ExecuteGrasp(py_trees.behaviour.Behaviour):
     """Executes the grasps of ``/grasp/plan`` in rank order until one holds.
 
@@ -409,8 +456,8 @@ class ExecuteGrasp(py_trees.behaviour.Behaviour):
 
     def _fault(self, exc: HardwareError) -> None:
         if self.grasp is not None:
-            self._record("failed", f"hardware fault: {exc}", self.state)
-        self.feedback_message = f"hardware fault: {exc}"
+            self._record("failed", hardware_feedback(exc), self.state)
+        self.feedback_message = hardware_feedback(exc)
         self.state = "idle"
         self.done = Status.FAILURE
 

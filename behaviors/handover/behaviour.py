@@ -11,6 +11,7 @@ from py_trees.common import Access, Status
 
 from behaviors.handover.pose import choose_handover_position, within_reach
 from behaviors.handover.release import PullDetector
+from behaviors.work import fails_on_hardware_error
 from hardware.interfaces import HardwareError
 
 HAND_NEAR_M = 0.30  # the person's hand at the object: within its size of the TCP
@@ -36,6 +37,7 @@ def _top_down(position: np.ndarray, yaw: float) -> np.ndarray:
     return pose
 
 
+@fails_on_hardware_error
 class ComputeHandoverPose(py_trees.behaviour.Behaviour):
     """Writes ``/handover/pose``: in front of the person, outside their intimate zone, the
     hand's current yaw kept so the object does not swing."""
@@ -70,6 +72,7 @@ class ComputeHandoverPose(py_trees.behaviour.Behaviour):
         return Status.SUCCESS
 
 
+@fails_on_hardware_error
 class HandOver(py_trees.behaviour.Behaviour):
     """Present the held object and release it only when the F/T sensor shows the person
     pulling (or taking the load over) while their hand is at the object. FAILURE with
@@ -158,6 +161,7 @@ class HandOver(py_trees.behaviour.Behaviour):
         self.board.set("/safety/presenting", False)
 
 
+@fails_on_hardware_error
 class OpenGripper(py_trees.behaviour.Behaviour):
     def __init__(self, name: str = "Open gripper") -> None:
         super().__init__(name)

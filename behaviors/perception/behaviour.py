@@ -7,14 +7,11 @@ to the thread that first used it (and that loads and closes the world): reading 
 another thread fails with EGL_BAD_ACCESS. A capture costs one render (about 20 ms in the
 simulation) and a faulty camera raises within the HAL's ``timeout_s``. With a camera that may
 be read from any thread, ``capture_in_worker=True`` moves the capture off the tick thread too.
-Every ``Perceive`` in the process shares the one worker thread.
+Every ``Perceive`` in the process shares the one worker thread (``behaviors.work``); in
+lockstep the tick runner, not ``update()``, waits for the pipeline before sim time moves on.
 """
 
 from __future__ import annotations
-
-import concurrent.futures
-import threading
-import time
 
 import py_trees
 from py_trees.common import Access, Status
@@ -23,25 +20,15 @@ from behaviors.perception import perceive
 from behaviors.perception.cloud import DEFAULT_WORKSPACE, Workspace
 from behaviors.perception.segment import DEFAULT_CONFIG, SegmentConfig
 from behaviors.perception.types import Perception
+from behaviors.work import BackgroundJob, fails_on_hardware_error, shared_worker
 from hardware.interfaces import DeviceFault, HardwareError, RGBDFrame
 
 OBJECTS_KEY = "/perception/objects"
 STAMP_KEY = "/perception/stamp"
-
-_worker: concurrent.futures.ThreadPoolExecutor | None = None
-_worker_lock = threading.Lock()
+_shared_worker = shared_worker  # the worker thread every behaviour's background job runs on
 
 
-def _shared_worker() -> concurrent.futures.ThreadPoolExecutor:
-    """The one perception thread of the process, started on first use."""
-    global _worker
-    with _worker_lock:
-        if _worker is None:
-            _worker = concurrent.futures.ThreadPoolExecutor(
-                max_workers=1, thread_name_prefix="perception")
-        return _worker
-
-
+@fails_on_hardware_error
 class Perceive(py_trees.behaviour.Behaviour):
     """Capture one frame from ``hal.camera``, run the pipeline and write the result.
 
@@ -65,8 +52,7 @@ class Perceive(py_trees.behaviour.Behaviour):
         self.blackboard.register_key(key="objects", access=Access.WRITE)
         self.blackboard.register_key(key="stamp", access=Access.WRITE)
         self.hal = None
-        self._future: concurrent.futures.Future | None = None
-        self._started = 0.0
+        self._job: BackgroundJob | None = None
         self.last: Perception | None = None  # the last result written, for inspection
 
     def setup(self, **kwargs) -> None:
@@ -85,37 +71,33 @@ class Perceive(py_trees.behaviour.Behaviour):
         if self.hal is None:
             raise RuntimeError(f"{self.name}: setup(hal=...) was not called")
         self._abandon()
-        self._started = time.monotonic()
         frame = None
         if not self.capture_in_worker:
             try:
                 frame = self.hal.camera.capture()
             except HardwareError as exc:  # reported by update(), like a worker's error
-                self._future = concurrent.futures.Future()
-                self._future.set_exception(exc)
+                self._job = BackgroundJob.failed(exc)
                 self.feedback_message = "capturing a frame"
                 return
-        self._future = _shared_worker().submit(self._run, frame)
+        self._job = BackgroundJob(self._run, frame, timeout_s=self.timeout_s)
         self.feedback_message = "capturing a frame" if frame is None else "finding the objects"
 
     def update(self) -> Status:
-        future = self._future
-        if future is None:
+        job = self._job
+        if job is None:
             self.feedback_message = "not started"
             return Status.FAILURE
-        if getattr(self.hal, "lockstep", False):  # sim time waits for us: same tick every run
-            concurrent.futures.wait([future], timeout=self.timeout_s)
-        if not future.done():
-            waited = time.monotonic() - self._started
+        if not job.done():
+            waited = job.waited_s
             if waited > self.timeout_s:
                 self._abandon()
                 self.feedback_message = f"no perception result within {self.timeout_s:.1f} s"
                 return Status.FAILURE
             self.feedback_message = f"looking at the table ({waited * 1000:.0f} ms)"
             return Status.RUNNING
-        self._future = None
+        self._job = None
         try:
-            result = future.result()
+            result = job.result()
         except DeviceFault as exc:
             self.feedback_message = f"camera fault: {exc}"
             return Status.FAILURE
@@ -141,13 +123,13 @@ class Perceive(py_trees.behaviour.Behaviour):
         return Status.SUCCESS
 
     def _abandon(self) -> None:
-        if self._future is not None:
-            self._future.cancel()  # only stops it if it has not started; else it is ignored
-            self._future = None
+        if self._job is not None:
+            self._job.cancel()  # only stops it if it has not started; else it is ignored
+            self._job = None
 
     def terminate(self, new_status: Status) -> None:
         if new_status == Status.INVALID:
-            if self._future is not None:
+            if self._job is not None:
                 self.feedback_message = "cancelled"
             self._abandon()
 

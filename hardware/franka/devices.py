@@ -260,6 +260,7 @@ class _Motion:
     ended_s: float | None = None  # when the trajectory ended; the arm may still settle
     stopped: bool = False
     paused: bool = False  # a speed limit of zero: braked to standstill, still RUNNING
+    pending: bool = False  # waits for the previous motion to stop before it is sent
 
 
 def _within_reach(pose: np.ndarray) -> np.ndarray:
@@ -339,6 +340,8 @@ class FrankaArm(_FrankyDevice, Arm):
                 handle.stop()
 
     def _idle_work(self, robot: Any) -> None:
+        if self._motion is not None and self._motion.pending:
+            self._launch(robot, self._motion)
         if self._stiffness_pending and not robot.is_in_control:
             k, kr = self._stiffness
             robot.set_cartesian_impedance([k, k, k, kr, kr, kr])
@@ -435,22 +438,41 @@ class FrankaArm(_FrankyDevice, Arm):
                                      factor, accel, accel))
 
     def _start(self, m: _Motion) -> None:
+        """Send ``m`` and return at once. When franky must stop the running motion first
+        (another kind of motion, or one that was stopped), ``m`` waits as ``pending`` and
+        ``_launch`` sends it once the robot is out of control: polled by ``motion_progress``
+        and by the monitor thread, never waited for here."""
         with self._call() as robot:
             prev = self._motion
             if robot.is_in_control and prev is not None and (prev.kind != m.kind
                                                               or prev.stopped):
                 # franky cannot change the control signal type mid-motion: stop first
                 robot.stop()
-                self._settle(robot)
+                m.pending = True
             elif not robot.is_in_control:
-                self._settle(robot)
+                self._settle(robot)  # out of control already: only consumes the outcome
             if self._speed_cap < PAUSE_BELOW_MPS:
                 m.paused = True  # starts once the protective pause ends
-            else:
+            elif not m.pending:
                 robot.move(self._franky_motion(m, robot.state), asynchronous=True)
             if prev is not None and prev.status == MotionStatus.RUNNING:
                 prev.status, prev.message = MotionStatus.STOPPED, "replaced by a new motion"
             self._motion = m
+
+    def _launch(self, robot: Any, m: _Motion) -> None:
+        """Send a pending motion once the one before it has stopped (holding the lock)."""
+        if not m.pending or m.paused or m.status != MotionStatus.RUNNING:
+            return
+        if robot.is_in_control:
+            if time.monotonic() - m.started_s > self.timeout_s:
+                m.pending = False
+                m.status = MotionStatus.FAILED
+                m.message = f"the previous motion did not end within {self.timeout_s:g} s"
+            return
+        with contextlib.suppress(_franky().ControlException):
+            robot.join_motion(0.0)
+        robot.move(self._franky_motion(m, robot.state), asynchronous=True)
+        m.pending = False
 
     def _settle(self, robot: Any) -> None:
         """Wait (bounded) for a finished or preempted motion and consume its outcome."""
@@ -469,7 +491,9 @@ class FrankaArm(_FrankyDevice, Arm):
             return MotionProgress(MotionStatus.IDLE)
         if m.status == MotionStatus.RUNNING and not m.paused:
             with self._call() as robot:
-                if not robot.is_in_control and self._motion is m:
+                if m.pending:
+                    self._launch(robot, m)
+                elif not robot.is_in_control and self._motion is m:
                     self._finish(robot, m)
         return MotionProgress(m.status, m.message, m.position_error_m, m.orientation_error_rad)
 
@@ -556,7 +580,7 @@ class FrankaArm(_FrankyDevice, Arm):
             elif m.paused:
                 self._settle(robot)
                 robot.move(self._franky_motion(m, robot.state), asynchronous=True)
-                m.paused = False
+                m.paused = m.pending = False
             elif robot.is_in_control:  # the running motion hands over to a slower one
                 robot.move(self._franky_motion(m, robot.state), asynchronous=True)
 
