@@ -7,13 +7,16 @@ calls ``step(advance=False)`` from a worker while the world runs in real-time pa
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, field
+from types import MappingProxyType
 
 import py_trees
 from py_trees.common import Status
 
 from app.record import RunRecord
 from behaviors.safety.behaviour import safety_board
+from behaviors.work import wait_for_background_work
 
 TICK_PERIOD_S = 0.02  # 50 Hz: a pull is noticed within 20 ms
 
@@ -87,9 +90,10 @@ class TreeRunner:
         snap = self.snapshot(now)
         if self.record is not None:
             self.record.tick(snap.number, now, [vars(b) for b in snap.behaviours])
-            self._record_new_events(now)
+            self.record_events(now)
         self.last = snap
         if advance:
+            wait_for_background_work(self.hal)  # lockstep: jobs end before time moves
             self.hal.advance(self.tick_period_s)
         return snap
 
@@ -114,8 +118,11 @@ class TreeRunner:
         for child in b.children:  # a decorator lists its child here too
             self._flatten(child, depth + 1)
 
-    def _record_new_events(self, now: float) -> None:
-        storage = py_trees.blackboard.Blackboard.storage
+    def record_events(self, now: float) -> None:
+        """Write the blackboard's new dialogue turns, grasp attempts and safety events."""
+        if self.record is None:
+            return
+        storage = board()
         for key, kind in EVENT_KEYS.items():
             items = storage.get(key) or []
             for item in items[self._seen.get(key, 0):]:
@@ -135,4 +142,9 @@ class TreeRunner:
 def reset_blackboard() -> None:
     """A run starts from an empty blackboard (py_trees keeps one per process)."""
     py_trees.blackboard.Blackboard.clear()
+
+
+def board() -> Mapping:
+    """The blackboard's values by key, read-only (what the tree wrote, e.g. ``/task/outcome``)."""
+    return MappingProxyType(py_trees.blackboard.Blackboard.storage)
 

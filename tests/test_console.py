@@ -18,7 +18,6 @@ import shutil
 import time
 from pathlib import Path
 
-import py_trees
 import pytest
 from conftest import lab_profile_on_loopback
 
@@ -28,6 +27,7 @@ from app.console.replay import load_recording
 from app.console.screens.dialogs import ConfirmScreen, HelpScreen, PickScreen
 from app.console.screens.replay import ReplayScreen
 from app.console.session import Session
+from app.runner import board
 from app.console.widgets.panels import EventLog, Transcript
 from app.console.widgets.tree_view import BehaviourTreeView
 from hardware.interfaces import MotionStatus
@@ -65,7 +65,7 @@ async def wait_for(pilot, condition, timeout: float = WAIT_S, what: str = "") ->
 
 
 def turns() -> list:
-    return list(py_trees.blackboard.Blackboard.storage.get("/dialogue/turns") or [])
+    return list(board().get("/dialogue/turns") or [])
 
 
 def robot_asked(prefix: str) -> bool:
@@ -216,7 +216,7 @@ async def test_estop_mid_motion_halts_the_arm(tmp_path):
         await pilot.press("y")
         await wait_for(pilot, lambda: app.state == "ready", 30, "the reset")
         assert not app.driver.session.estop_latched
-        assert py_trees.blackboard.Blackboard.storage.get("/safety/estop") == ""
+        assert board().get("/safety/estop") == ""
 
 
 async def test_estop_button_click_and_from_a_dialog(tmp_path):

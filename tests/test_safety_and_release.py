@@ -1,13 +1,29 @@
-"""The safety layer's speed rule and the release rule, on numbers with known answers."""
+"""The safety layer's speed rule and the release rule, on numbers with known answers; the
+emergency-stop latch, on its own and at the end of a run."""
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
+from conftest import SHARED
 
+from app.record import read_record
+from app.runner import board, reset_blackboard
+from app.scenario import load_scenario
+from app.scripted import run_scenario
 from behaviors.handover.pose import choose_handover_position
 from behaviors.handover.release import PullDetector
+from behaviors.safety.behaviour import (
+    apply_latch,
+    clear_estop,
+    estop_latch,
+    latch_motion,
+    press_estop,
+)
 from behaviors.safety.zones import Zone, allowed_speed
+from hardware.interfaces import CommandRejected, DeviceFault, MotionProgress, MotionStatus
 from hardware.profile import load_profile
 
 LIMITS = load_profile("sim").safety
@@ -78,3 +94,81 @@ def test_noise_alone_never_releases():
 def test_load_taken_over_counts_as_taken():
     t, f = samples([HELD] * 100 + [HELD * 0.1] * 60)
     assert PullDetector(HELD).first_crossing(t, f) == pytest.approx(t[100])
+
+
+# ---------------------------------------------------------------- the emergency-stop latch
+
+
+class _Arm:
+    name = "arm.fake"
+
+    def __init__(self, answers: bool = True, speed: float = 0.0) -> None:
+        self.answers, self.speed, self.moves = answers, speed, 0
+
+    def stop(self) -> None:
+        if not self.answers:
+            raise DeviceFault("arm.fake: no answer")
+
+    def move_to_joints(self, q) -> None:
+        self.moves += 1
+
+    def motion_progress(self):
+        return MotionProgress(MotionStatus.STOPPED)
+
+    def ee_speed(self) -> float:
+        return self.speed
+
+
+class _Hal:
+    def __init__(self, arm: _Arm) -> None:
+        self.arm, self.gripper = arm, arm
+
+    def now(self) -> float:
+        return 1.5
+
+
+def test_estop_latches_logs_and_never_raises_when_the_arm_does_not_answer():
+    reset_blackboard()
+    hal = _Hal(_Arm(answers=False))
+    latch_motion(hal)
+    assert press_estop(hal, "operator (test)") == "arm.fake: no answer"
+    status = board()["/safety/status"]
+    assert estop_latch(hal).latched and board()["/safety/estop"] == "operator (test)"
+    assert status.stopped and [(e.t, e.kind) for e in status.events] == [(1.5, "estop")]
+    with pytest.raises(CommandRejected):
+        hal.arm.move_to_joints([0.0] * 7)
+    reset_blackboard()  # a new run: the latch stays
+    apply_latch(hal)
+    assert board()["/safety/estop"] == "operator (test)"
+    hal.arm.speed = 0.2
+    with pytest.raises(CommandRejected, match="moving"):
+        clear_estop(hal)
+    assert estop_latch(hal).latched
+    hal.arm.speed = 0.0
+    clear_estop(hal)
+    assert not estop_latch(hal).latched and board()["/safety/estop"] == ""
+    hal.arm.move_to_joints([0.0] * 7)
+    assert hal.arm.moves == 1
+
+
+def _with_estop(scenario, at: float):
+    return dataclasses.replace(scenario, events=({"at": at, "estop": True},))
+
+
+def test_an_estop_until_the_run_ends_is_recorded_and_aborts(tmp_path):
+    """The defect: pressed during the final report (or the settling after it), the stop was
+    neither latched nor logged and the run reported delivered."""
+    scenario = load_scenario(SHARED / "scenarios" / "delivered_red_cup.yaml")
+    plain = run_scenario(scenario, load_profile("sim"), record_dir=tmp_path / "plain")
+    assert plain["outcome"] == "delivered"
+    report = next(line["t"] for line in read_record(plain["record"])
+                  if line.get("event") == "dialogue" and line["data"]["stage"] == "Report")
+    for at in (report + 0.1, plain["sim_time_s"] - 0.2):
+        summary = run_scenario(_with_estop(scenario, round(at, 2)), load_profile("sim"),
+                               record_dir=tmp_path / f"at{at:.2f}")
+        assert summary["outcome"] == "aborted", (at, summary)
+        assert summary["reason"] == "emergency stop: operator (scenario event)"
+        events = [line for line in read_record(summary["record"]) if line["type"] == "event"]
+        kinds = [(e["event"], e.get("what") or e.get("source")) for e in events]
+        assert ("safety", "estop") in kinds and ("estop", "scenario") in kinds, at
+        assert events[-1]["event"] == "outcome" and events[-1]["outcome"] == "aborted"

@@ -9,9 +9,11 @@ from pathlib import Path
 
 import numpy as np
 
-from app.scripted import run_scenario
 from app.bench import Result, percentile
 from app.bench.scenarios import random_scenario
+from app.core import Run, open_hal, run_profile
+from app.record import RunRecord
+from app.scripted import run_scenario
 from hardware.profile import load_profile
 
 RUNS = 50
@@ -41,33 +43,30 @@ class _Timed:
 def tick_costs(seed: int = FIRST_SEED) -> tuple[list[float], float]:
     """Per-tick cost (ms) of one delivery with device time subtracted, and the tick rate the
     runner sustains including everything (ticks per wall second)."""
-    from app.record import RunRecord
-    from app.runner import TreeRunner, reset_blackboard
-    from app.scripted import scenario_profile
-    from hardware.hal import build_hal
-    from trees.handover import create_pick_and_handover_tree
-
     scenario = random_scenario(seed)
-    profile = scenario_profile(load_profile("sim"), scenario)
-    reset_blackboard()
-    hal = build_hal(profile, scene=scenario.scene(), human=scenario.human, seed=seed)
-    hal.lockstep = True
+    profile = run_profile(load_profile("sim"), scenario)[0]
+    hal = open_hal(profile, scenario, seed, lockstep=True)
     spent = [0.0]
     for name in ("arm", "gripper", "ft_sensor", "camera", "human", "speech_in", "speech_out"):
         setattr(hal, name, _Timed(getattr(hal, name), spent))
     costs = []
-    with tempfile.TemporaryDirectory() as tmp, hal:
-        record = RunRecord(Path(tmp) / "app.bench.jsonl", {"bench": "tree"})
-        runner = TreeRunner(create_pick_and_handover_tree(), hal, record)
-        wall0 = time.perf_counter()
-        while not runner.done and hal.now() < 120:
-            spent[0] = 0.0
-            t0 = time.perf_counter()
-            runner.step(advance=False)
-            costs.append((time.perf_counter() - t0 - spent[0]) * 1000)
-            hal.advance(runner.tick_period_s)
-        rate = runner.ticks / (time.perf_counter() - wall0)
-        record.close()
+    try:
+        with tempfile.TemporaryDirectory() as tmp:
+            run = Run(hal, scenario, record=RunRecord(Path(tmp) / "app.bench.jsonl",
+                                                      {"bench": "tree"}))
+            try:
+                wall0 = time.perf_counter()
+                while not run.done and hal.now() < 120:
+                    spent[0] = 0.0
+                    t0 = time.perf_counter()
+                    run.step(advance=False)
+                    costs.append((time.perf_counter() - t0 - spent[0]) * 1000)
+                    hal.advance(run.runner.tick_period_s)
+                rate = run.ticks / (time.perf_counter() - wall0)
+            finally:
+                run.close()
+    finally:
+        hal.disconnect()
     return costs, rate
 
 

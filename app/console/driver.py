@@ -339,13 +339,7 @@ class Driver:
         self._quit = True
 
     def _stop_latched(self) -> bool:
-        s = self.session
-        if s is None:
-            return False
-        import py_trees
-
-        status = py_trees.blackboard.Blackboard.storage.get("/safety/status")
-        return s.estop_latched or bool(status is not None and status.stopped)
+        return self.session is not None and self.session.stop_latched
 
     # -- ticking
 

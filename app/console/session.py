@@ -10,10 +10,8 @@ run record).
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import json
 import math
-import time
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -23,20 +21,25 @@ from typing import Any
 import numpy as np
 import py_trees
 
+from app.core import Run, open_hal, open_record, run_profile
 from app.record import RunRecord, jsonable
-from app.runner import TICK_PERIOD_S, BehaviourSnapshot, TickSnapshot, TreeRunner, reset_blackboard
+from app.runner import TICK_PERIOD_S, BehaviourSnapshot, TickSnapshot, TreeRunner, board
 from app.scenario import Scenario
-from behaviors.safety.behaviour import press_estop, reset_estop, safety_board
+from behaviors.safety.behaviour import (
+    MOVING_MPS,
+    arm_moving,
+    clear_estop,
+    estop_latch,
+    press_estop,
+)
 from hardware.audio import make_speech_input
 from hardware.audio.inputs import TextSpeechInput
-from hardware.hal import HAL, build_hal
-from hardware.interfaces import CommandRejected, HardwareError, Heard, MotionStatus
+from hardware.hal import HAL
+from hardware.interfaces import HardwareError, Heard, MotionStatus
 from hardware.profile import Profile
-from trees import load_tree
 
 OPERATOR = "operator (console)"
 FT_WINDOW_S = 10.0  # the F/T plot shows this much history
-MOVING_MPS = 0.005  # above this TCP speed the arm counts as moving
 
 
 # ------------------------------------------------------------------ speech typed as the person
@@ -55,84 +58,10 @@ class ConsoleSpeechInput(TextSpeechInput):
         super().__init__(None, clock=clock, engine=None, wait_for_input=True)
         self.typing = False
 
-    def feed(self, entry: str | Heard) -> None:
-        super().feed(entry)
-
-    @property
-    def listening(self) -> bool:
-        return self._listening
-
-    def clear(self) -> None:
-        """Forget what was typed but not heard yet (the scene or the stop was reset)."""
-        with self._lock:
-            self._queue.clear()
-        self.cancel()
-
-    def seconds_left(self) -> float | None:
-        if not self._listening or self._deadline is None:
-            return None
-        return max(0.0, self._deadline - self._clock())
-
     def poll(self) -> Heard | None:
-        if self.typing and self._listening and self._deadline is not None:
-            self._deadline = max(self._deadline, self._clock() + 1.0)
+        if self.typing:
+            self.keep_open(1.0)
         return super().poll()
-
-    def _entry_to_heard(self, entry) -> Heard:
-        if isinstance(entry, Heard):
-            return entry
-        return super()._entry_to_heard(entry)
-
-
-def console_profile(profile: Profile) -> tuple[Profile, dict | None]:
-    """The profile as the console runs it: speech input is typed (the microphone, when the
-    profile has one, is kept for push-to-talk) and speech output never writes to the terminal.
-    Returns the profile and the microphone's config (or None)."""
-    devices = dict(profile.devices)
-    speech_in = devices.pop("speech_in", None)
-    mic = speech_in if speech_in and speech_in.get("backend") == "microphone" else None
-    out = dict(devices.get("speech_out") or {"backend": "console"})
-    out["stream"] = "none"
-    if out.get("backend", "console") == "console":
-        out["sim_clock"] = profile.uses_mujoco()  # sentences take sim time, paused with it
-    devices["speech_out"] = out
-    return dataclasses.replace(profile, devices=devices), mic
-
-
-# ------------------------------------------------------------------ the emergency-stop latch
-
-
-class _Latched:
-    """A device whose motion commands are refused while the emergency stop is latched, so
-    that nothing the tree does in the tick under way can start the arm again."""
-
-    _REFUSED: tuple[str, ...] = ()
-
-    def __init__(self, device, session: Session) -> None:
-        object.__setattr__(self, "_device", device)
-        object.__setattr__(self, "_session", session)
-
-    def __getattr__(self, name: str):
-        attr = getattr(self._device, name)
-        if name in self._REFUSED:
-            def refused(*args, **kwargs):
-                if self._session.estop_latched:
-                    raise CommandRejected(f"{self._device.name}: emergency stop pressed; "
-                                          "reset it first")
-                return attr(*args, **kwargs)
-            return refused
-        return attr
-
-    def __setattr__(self, name: str, value) -> None:
-        setattr(self._device, name, value)
-
-
-class _LatchedArm(_Latched):
-    _REFUSED = ("move_to_pose", "move_to_joints")
-
-
-class _LatchedGripper(_Latched):
-    _REFUSED = ("open", "grasp")
 
 
 # ------------------------------------------------------------------ what the console shows
@@ -258,12 +187,13 @@ def summarise(value: Any, limit: int = 90) -> str:
 def board_rows() -> list[BoardRow]:
     """Every blackboard key with its value and the behaviours that read and write it."""
     bb = py_trees.blackboard.Blackboard
+    values = board()
     rows = []
-    for key in sorted(set(bb.metadata) | set(bb.storage)):
+    for key in sorted(set(bb.metadata) | set(values)):
         meta = bb.metadata.get(key)
         readers = sorted({bb.clients.get(c, "?") for c in (meta.read if meta else ())})
         writers = sorted({bb.clients.get(c, "?") for c in (meta.write if meta else ())})
-        shown = summarise(bb.storage[key]) if key in bb.storage else "(not set)"
+        shown = summarise(values[key]) if key in values else "(not set)"
         rows.append(BoardRow(key, shown, ", ".join(readers), ", ".join(writers)))
     return rows
 
@@ -295,7 +225,7 @@ class EventTracker:
         return out
 
     def board(self, t: float) -> tuple[list[LogEntry], list[TurnView]]:
-        storage = py_trees.blackboard.Blackboard.storage
+        storage = board()
         entries: list[LogEntry] = []
         turns: list[TurnView] = []
         for turn in self._new("/dialogue/turns", storage.get("/dialogue/turns")):
@@ -346,7 +276,8 @@ def safety_entry(t: float, kind: str, message: str) -> LogEntry:
 
 
 class Session:
-    """A profile's devices, connected, with a tree runner on them.
+    """A profile's devices, connected, with a run (``app.core.Run``) on them; on top of the
+    run: real-time pacing, typed input and the operator's actions.
 
     ``pacing``: ``realtime`` (the world steps itself at ``rate`` x wall time, the console ticks
     at 50 Hz wall) or ``lockstep`` (every tick advances sim time by one period, deterministic;
@@ -371,8 +302,7 @@ class Session:
         self.tick_period_s = tick_period_s
         self.in_main_thread = in_main_thread or (lambda fn: fn())
         self.hal: HAL | None = None
-        self.runner: TreeRunner | None = None
-        self.record: RunRecord | None = None
+        self.run: Run | None = None
         self.speech_in: ConsoleSpeechInput | None = None
         self.microphone = None
         self.microphone_error = ""
@@ -380,14 +310,21 @@ class Session:
         self.ft = deque(maxlen=int(FT_WINDOW_S / tick_period_s) * 2)
         self.ft_error = ""
         self.run_number = 0
-        self.estop_latched = False
-        self._estop_presses = 0
-        self._estop_reason = ""
-        self.outcome: dict | None = None
-        self._events_applied = 0
         self._clock_running = False
 
     # -- set-up and tear-down (worker thread)
+
+    @property
+    def runner(self) -> TreeRunner | None:
+        return self.run.runner if self.run is not None else None
+
+    @property
+    def record(self) -> RunRecord | None:
+        return self.run.record if self.run is not None else None
+
+    @property
+    def outcome(self) -> dict | None:
+        return self.run.outcome if self.run is not None else None
 
     @property
     def simulated_arm(self) -> bool:
@@ -400,21 +337,13 @@ class Session:
     def open(self) -> None:
         """Build and connect every device, then the tree. Raises HardwareError (naming the
         device) or ValueError; on failure nothing stays connected."""
-        profile, mic = console_profile(self.profile)
-        scene = self.scenario.scene(self.seed) if self.scenario else None
-        human = self.scenario.human if self.scenario else None
-        hal = build_hal(profile, scene=scene, human=human, seed=self.seed)
-        clock = (lambda: hal.world.time) if hal.world is not None else None
-        self.speech_in = ConsoleSpeechInput(clock=clock)
-        hal.speech_in = self.speech_in
-        try:
-            hal.connect()
-        except BaseException:
-            hal.disconnect()
-            raise
-        hal.arm = _LatchedArm(hal.arm, self)
-        hal.gripper = _LatchedGripper(hal.gripper, self)
-        self.hal = hal
+        profile, mic = run_profile(self.profile, typed=True)
+
+        def speech_in(hal: HAL) -> ConsoleSpeechInput:
+            self.speech_in = ConsoleSpeechInput(clock=hal.now)
+            return self.speech_in
+
+        self.hal = open_hal(profile, self.scenario, self.seed, speech_in=speech_in)
         try:
             if mic is not None:
                 self._open_microphone(mic)
@@ -436,10 +365,7 @@ class Session:
     def close(self) -> None:
         """Stop whatever runs, close the record, disconnect every device."""
         self.stop_clock()
-        if self.runner is not None:
-            with contextlib.suppress(HardwareError):  # closing: the rest must still close
-                self.runner.shutdown()
-        self._close_record()
+        self._end_run()
         if self.microphone is not None:
             with contextlib.suppress(HardwareError):
                 self.microphone.disconnect()
@@ -447,47 +373,29 @@ class Session:
         if self.hal is not None:
             hal, self.hal = self.hal, None
             hal.disconnect()
-        self.runner = None
 
-    def new_run(self, clear_stop: bool = False) -> None:
+    def new_run(self) -> None:
         """A fresh tree on the same devices and scene: a new request can begin. A latched
-        emergency stop stays latched (unless ``clear_stop``), also one pressed meanwhile."""
-        presses = self._estop_presses
-        keep = self.estop_latched and not clear_stop
-        if self.runner is not None:
-            try:
-                self.runner.shutdown()
-            except HardwareError:
-                pass
-        self._close_record()
-        reset_blackboard()
-        self.estop_latched = False
-        self.outcome = None
+        emergency stop stays latched (the safety layer's latch), also one pressed meanwhile."""
+        self._end_run()
         self.tracker = EventTracker()
         self.run_number += 1
+        record = None
         if self.record_dir is not None:
-            stamp = time.strftime("%Y%m%d-%H%M%S")
-            name = self.scenario.path.stem if self.scenario else "table"
-            path = Path(self.record_dir) / f"{stamp}-console-{name}-run{self.run_number}.jsonl"
-            self.record = RunRecord(path, {"source": "console", "profile": self.profile.name,
-                                           "scenario": str(self.scenario.path)
-                                           if self.scenario else None,
-                                           "name": self.scenario.name if self.scenario
-                                           else "console", "seed": self.seed})
-        hal, record, period = self.hal, self.record, self.tick_period_s
-        # py_trees' setup timeout raises through a signal handler, which only the main thread
-        # may install: the tree is set up there (it takes milliseconds; devices are already up)
-        self.runner = self.in_main_thread(
-            lambda: TreeRunner(load_tree(self.tree_file), hal, record, period))
-        board = safety_board()
-        if keep or self._estop_presses != presses:
-            self.estop_latched = True
-            board.set("/safety/estop", self._estop_reason or OPERATOR)
+            record = open_record(self.record_dir, self.scenario, self.seed, self.profile.name,
+                                 console_run=self.run_number)
+        try:
+            self.run = Run(self.hal, self.scenario, self.tree_file, record, self.tick_period_s,
+                           estop_events=False, in_main_thread=self.in_main_thread)
+        except BaseException:
+            if record is not None:
+                record.close()
+            raise
 
-    def _close_record(self) -> None:
-        if self.record is not None:
-            self.record.close()
-            self.record = None
+    def _end_run(self) -> None:
+        if self.run is not None:
+            run, self.run = self.run, None
+            run.close()
 
     def reset_scene(self, scenario: Scenario | None = None) -> None:
         """Put the objects and the person back (or those of ``scenario``) and start afresh."""
@@ -495,9 +403,7 @@ class Session:
             self.scenario = scenario
             self.seed = scenario.seed
         self.stop_clock()
-        if self.runner is not None:
-            self.runner.shutdown()
-            self.runner = None
+        self._end_run()
         world = self.world
         if world is not None and self.simulated_arm:
             from hardware.mujoco.human import HumanConfig
@@ -513,7 +419,6 @@ class Session:
             return
         if self.speech_in is not None:
             self.speech_in.clear()
-        self._events_applied = 0
         self.ft.clear()  # sim time starts again from zero
         self.new_run()
         self.sample_ft()
@@ -534,26 +439,24 @@ class Session:
 
     @property
     def done(self) -> bool:
-        return self.runner is not None and self.runner.done
+        return self.run is not None and self.run.done
 
     def step(self, advance: bool) -> tuple[TickSnapshot, list[LogEntry], list[TurnView]]:
         """One tick (and, with ``advance``, one tick period of sim time afterwards)."""
-        self._apply_scenario_events()
-        snap = self.runner.step(advance=False)
+        run = self.run
+        snap = run.step(advance=False)
         if advance:
             self.advance(self.tick_period_s)
         entries = self.tracker.tree(snap.sim_time, snap.behaviours)
         more, turns = self.tracker.board(snap.sim_time)
         entries += more
         self.sample_ft()
-        if self.runner.done and self.outcome is None:
-            self.outcome = self._outcome()
-            o = self.outcome
+        if run.done and run.outcome is None:
+            o = run.score()
             text = f"outcome: {o['outcome']}" + (f" ({o['reason']})" if o.get("reason") else "")
             entries.append(LogEntry(snap.sim_time, "outcome", text,
                                     "information" if o["outcome"] == "delivered" else "warning"))
-            if self.record is not None:
-                self.record.event(snap.sim_time, "outcome", **o)
+            run.event("outcome", **o)
         return snap, entries, turns
 
     def advance(self, seconds: float) -> None:
@@ -569,27 +472,6 @@ class Session:
         dt = world.config.timestep_s
         for _ in range(max(1, round(seconds / dt))):
             world.advance(dt)
-
-    def _apply_scenario_events(self) -> None:
-        """The scenario's person walks where the scenario says (its e-stops are the operator's
-        to press, so they are not replayed here)."""
-        if self.scenario is None or self.world is None:
-            return
-        events = [e for e in self.scenario.events if "human_to" in e]
-        while self._events_applied < len(events) and \
-                events[self._events_applied]["at"] <= self.hal.now():
-            xy = events[self._events_applied]["human_to"]
-            self.world.walk_human_to(tuple(xy))
-            self._events_applied += 1
-
-    def _outcome(self) -> dict:
-        from app.scripted import _outcome
-
-        try:
-            out = _outcome(self.runner, self.hal, self.scenario, "")
-        except HardwareError as exc:
-            out = {"outcome": "failed", "reason": f"device fault: {exc}"}
-        return out
 
     def sample_ft(self) -> None:
         try:
@@ -646,8 +528,8 @@ class Session:
             if wrench is not None:
                 tm.force = [float(x) for x in wrench.force]
         tm.force_limit_n = hal.profile.safety.max_contact_force_n
-        board = py_trees.blackboard.Blackboard.storage
-        status = board.get("/safety/status")
+        values = board()
+        status = values.get("/safety/status")
         if status is not None:
             sep = status.separation
             if sep is not None:
@@ -668,7 +550,7 @@ class Session:
                     sep = allowed_speed(tm.distance_m, hal.profile.safety, False)
                     tm.zone, tm.allowed_speed_mps = sep.zone.value, sep.allowed_speed_mps
                     tm.zone_reason = sep.reason
-        tm.estop = board.get("/safety/estop") or ""
+        tm.estop = values.get("/safety/estop") or ""
         if self.speech_in is not None:
             tm.listening = self.speech_in.listening
             tm.listen_left_s = self.speech_in.seconds_left()
@@ -682,36 +564,34 @@ class Session:
         return [s for s in self.ft if s[0] >= t_end - FT_WINDOW_S]
 
     def arm_moving(self) -> bool:
-        try:
-            progress = self.hal.arm.motion_progress()
-            speed = self.hal.arm.ee_speed()
-        except HardwareError:
-            return False
-        return progress.status == MotionStatus.RUNNING or speed > MOVING_MPS
+        return arm_moving(self.hal)
 
-    # -- from the interface thread
+    # -- the emergency stop (the safety layer's latch on these devices)
+
+    @property
+    def estop_latched(self) -> bool:
+        return self.hal is not None and estop_latch(self.hal).latched
+
+    @property
+    def stop_latched(self) -> bool:
+        """The emergency stop is latched, or the safety layer stopped the run."""
+        status = board().get("/safety/status")
+        return self.estop_latched or bool(status is not None and status.stopped)
 
     def estop(self, reason: str = OPERATOR) -> str | None:
-        """Halt the arm now and latch the stop. Returns the error when the arm could not be
-        commanded (the stop is latched all the same)."""
-        self.estop_latched = True
-        self._estop_presses += 1
-        self._estop_reason = reason
-        hal = self.hal
-        if hal is None:
+        """Halt the arm now and latch the stop (from any thread). Returns the error when the
+        arm could not be commanded (the stop is latched all the same)."""
+        if self.hal is None:
             return "no arm connected"
-        try:
-            press_estop(hal, reason)
-        except HardwareError as exc:
-            return str(exc)
-        return None
+        return press_estop(self.hal, reason)
 
     def reset_estop(self) -> None:
-        """The deliberate reset: clear the latch; a new run starts on the same scene."""
-        reset_estop()
+        """The deliberate reset: clear the latch (refused while the arm moves); a new run
+        starts on the same scene."""
+        clear_estop(self.hal)
         if self.speech_in is not None:
             self.speech_in.clear()
-        self.new_run(clear_stop=True)
+        self.new_run()
 
     def type_line(self, text: str) -> None:
         """The person says ``text`` (thread-safe; the worker records it, see ``record_event``)."""
@@ -732,8 +612,8 @@ class Session:
         self.record_event("operator", action=action, **data)
 
     def record_event(self, kind: str, **data: Any) -> None:
-        if self.record is not None and self.hal is not None:
-            self.record.event(self.hal.now(), kind, **data)
+        if self.run is not None:
+            self.run.event(kind, **data)
 
 
 def fmt_metres(x: float | None) -> str:

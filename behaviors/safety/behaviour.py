@@ -10,7 +10,7 @@ import py_trees
 from py_trees.common import Access, Status
 
 from behaviors.safety.zones import Separation, allowed_speed
-from hardware.interfaces import HardwareError
+from hardware.interfaces import CommandRejected, HardwareError, MotionStatus
 
 
 @dataclass
@@ -49,21 +49,124 @@ def safety_board() -> py_trees.blackboard.Client:
     return board
 
 
-def press_estop(hal, reason: str) -> None:
-    """The emergency stop: the arm holds from the next control period on, and the guard
-    keeps the task stopped until a deliberate ``reset_estop``."""
+MOVING_MPS = 0.005  # above this TCP speed the arm counts as moving
+
+
+class EStopLatch:
+    """The emergency stop of one set of devices. Pressed, it stays pressed (across runs and
+    blackboard resets) until a deliberate ``clear_estop``; while pressed the arm and the
+    gripper refuse every motion command (``latch_motion``)."""
+
+    def __init__(self) -> None:
+        self.reason = ""
+
+    @property
+    def latched(self) -> bool:
+        return bool(self.reason)
+
+
+def estop_latch(hal) -> EStopLatch:
+    """``hal``'s emergency-stop latch (made on first use)."""
+    latch = getattr(hal, "estop_latch", None)
+    if latch is None:
+        latch = hal.estop_latch = EStopLatch()
+    return latch
+
+
+def press_estop(hal, reason: str) -> str | None:
+    """The emergency stop, from any thread at any moment: latch it, log it as a safety event
+    (the run record gets it), then halt the arm. Never raises a HardwareError: returns what
+    the arm said when it did not answer the stop (the stop is latched and logged all the
+    same)."""
+    latch = estop_latch(hal)
+    latch.reason = latch.reason or reason
+    _latch_board(hal, latch.reason)
     try:
         hal.arm.stop()
-    finally:
-        board = safety_board()
-        if not board.get("/safety/estop"):
-            board.set("/safety/estop", reason)
+    except HardwareError as exc:
+        return str(exc)
+    return None
 
 
-def reset_estop() -> None:
+def clear_estop(hal) -> None:
+    """The deliberate reset. Refused (CommandRejected) while the arm still moves."""
+    if arm_moving(hal):
+        raise CommandRejected("the arm is moving: the emergency stop stays latched until it "
+                              "has stopped")
+    estop_latch(hal).reason = ""
     board = safety_board()
     board.set("/safety/estop", "")
     board.set("/safety/stop_requested", False)
+
+
+def apply_latch(hal) -> None:
+    """A fresh blackboard (a new run) on devices whose stop is latched: the guard sees it."""
+    latch = estop_latch(hal)
+    if latch.latched:
+        _latch_board(hal, latch.reason)
+
+
+def _latch_board(hal, reason: str) -> None:
+    board = safety_board()
+    if not board.get("/safety/estop"):
+        board.set("/safety/estop", reason)
+    status = board.get("/safety/status")
+    if not status.stopped:
+        status.stopped, status.reason = True, f"emergency stop: {reason}"
+        _log(board, hal, "estop", reason)
+
+
+def arm_moving(hal) -> bool:
+    """The arm runs a motion or its TCP moves (an arm that cannot be read counts as still)."""
+    try:
+        progress = hal.arm.motion_progress()
+        speed = hal.arm.ee_speed()
+    except HardwareError:
+        return False
+    return progress.status == MotionStatus.RUNNING or speed > MOVING_MPS
+
+
+class _Latched:
+    """A device whose motion commands are refused while its emergency stop is latched, so
+    that nothing the tree does in the tick under way can start it again."""
+
+    _REFUSED: tuple[str, ...] = ()
+
+    def __init__(self, device, latch: EStopLatch) -> None:
+        object.__setattr__(self, "_device", device)
+        object.__setattr__(self, "_latch", latch)
+
+    def __getattr__(self, name: str):
+        attr = getattr(self._device, name)
+        if name in self._REFUSED:
+            def refused(*args, **kwargs):
+                if self._latch.latched:
+                    raise CommandRejected(f"{self._device.name}: emergency stop pressed; "
+                                          "reset it first")
+                return attr(*args, **kwargs)
+            return refused
+        return attr
+
+    def __setattr__(self, name: str, value) -> None:
+        setattr(self._device, name, value)
+
+
+class _LatchedArm(_Latched):
+    _REFUSED = ("move_to_pose", "move_to_joints")
+
+
+class _LatchedGripper(_Latched):
+    _REFUSED = ("open", "grasp")
+
+
+def latch_motion(hal) -> None:
+    """From now on ``hal``'s arm and gripper refuse motion commands while the stop is
+    latched (once per HAL, after it connected)."""
+    latch = estop_latch(hal)
+    if not isinstance(hal.arm, _Latched):
+        hal.arm = _LatchedArm(hal.arm, latch)
+    if not isinstance(hal.gripper, _Latched):
+        hal.gripper = _LatchedGripper(hal.gripper, latch)
 
 
 class EmergencyStop(py_trees.behaviour.Behaviour):
@@ -81,7 +184,6 @@ class EmergencyStop(py_trees.behaviour.Behaviour):
     def update(self) -> Status:
         if self.board.get("/safety/stop_requested") and not self.board.get("/safety/estop"):
             press_estop(self.hal, 'the person said "stop"')
-            _log(self.board, self.hal, "estop", 'the person said "stop"')
         reason = self.board.get("/safety/estop")
         if reason:
             if not self.board.get("/safety/status").stopped:

@@ -122,8 +122,8 @@ class _Base(SpeechInput):
 class TextSpeechInput(_Base):
     """Utterances typed in the console or scripted by a scenario, one per ``listen``.
 
-    Entries are strings, ``{"say": text}``, ``{"silent": True}`` (the listen times out) or
-    ``{"audio": path}`` (decoded with ``engine``). When the queue is empty every listen is
+    Entries are strings, ``{"say": text}``, ``{"silent": True}`` (the listen times out),
+    ``{"audio": path}`` (decoded with ``engine``) or a :class:`Heard` (passed on as it is). When the queue is empty every listen is
     silent, unless ``wait_for_input`` (the console) keeps it open until ``feed`` is called.
     """
 
@@ -147,6 +147,28 @@ class TextSpeechInput(_Base):
     def pending(self) -> int:
         with self._lock:
             return len(self._queue)
+
+    def clear(self) -> None:
+        """Forget what was fed but not heard yet, and stop listening."""
+        with self._lock:
+            self._queue.clear()
+        self.cancel()
+
+    @property
+    def listening(self) -> bool:
+        return self._listening
+
+    def seconds_left(self) -> float | None:
+        """Until the listen under way times out (None when not listening)."""
+        if not self._listening or self._deadline is None:
+            return None
+        return max(0.0, self._deadline - self._clock())
+
+    def keep_open(self, seconds: float) -> None:
+        """The listen under way times out no sooner than ``seconds`` from now (the person
+        is still speaking: the console's operator is typing)."""
+        if self._listening and self._deadline is not None:
+            self._deadline = max(self._deadline, self._clock() + seconds)
 
     def listen(self, timeout_s: float) -> None:
         self._check()
@@ -182,6 +204,8 @@ class TextSpeechInput(_Base):
         self._listening = False
 
     def _entry_to_heard(self, entry) -> Heard:
+        if isinstance(entry, Heard):  # heard elsewhere (a microphone): as it is
+            return entry
         if isinstance(entry, str):
             return Heard(entry, 1.0, 0.0, "text")
         if isinstance(entry, dict) and "say" in entry:
