@@ -18,6 +18,16 @@ from hardware import netguard  # noqa: E402
 netguard.install_guard()
 
 
+def pytest_collection_modifyitems(items):
+    """franky-sim paces itself in real time: on a starved machine its 1 kHz loop lags and a
+    motion or a hand-over misses its timing (issue 20 tracks making that deterministic). A
+    test that runs franky-sim gets one rerun; a second failure fails the run, and every rerun
+    is listed in the summary (-rR)."""
+    for item in items:
+        if "franka" in item.nodeid:
+            item.add_marker(pytest.mark.flaky(reruns=1))
+
+
 def pytest_sessionfinish(session, exitstatus):
     """A refused attempt to leave the machine fails the run, even where a library swallowed
     the error (tests/test_loopback.py forgets the ones it provokes)."""

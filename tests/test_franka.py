@@ -134,7 +134,8 @@ def test_a_paused_motion_waits_and_resumes(make_hal):
     assert np.linalg.norm(arm.ee_pose()[:3, 3] - held) < 0.003
     arm.set_speed_limit(0.5)
     assert wait_for(lambda: arm.motion_progress().status != MotionStatus.RUNNING, 15.0)
-    assert arm.motion_progress().status == MotionStatus.REACHED
+    progress = arm.motion_progress()
+    assert progress.status == MotionStatus.REACHED, progress.message
 
 
 def test_cartesian_impedance_and_the_external_wrench(make_hal):
