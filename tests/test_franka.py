@@ -160,7 +160,7 @@ def test_franka_profile_fields_are_checked(tmp_path):
     from hardware.profile import load_profile
 
     data = yaml.safe_load(Path(franka_sim_profile(tmp_path)).read_text())
-    for change, words in (({"host": "10.0.0.2"}, "must be a loopback address"),
+    for change, words in (({"host": "fr3.lab.invalid"}, "must be a loopback address"),
                           ({"stiffness_n_per_m": 4000}, "Cartesian impedance range"),
                           ({"controller": "torque"}, "not one of cartesian_impedance")):
         bad = json.loads(json.dumps(data))

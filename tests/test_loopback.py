@@ -55,7 +55,7 @@ def forget_provoked_refusals():
 @pytest.mark.parametrize("event, args", [
     ("socket.connect", ("192.0.2.7", 49152)),
     ("socket.sendto", ("198.51.100.3", 49152)),
-    ("socket.connect", ("::ffff:10.0.0.2", 80, 0, 0)),
+    ("socket.connect", ("::ffff:192.0.2.9", 80, 0, 0)),
 ])
 def test_the_audit_hook_refuses_traffic_that_would_leave_the_machine(event, args):
     family = socket.AF_INET6 if ":" in args[0] else socket.AF_INET

@@ -354,8 +354,8 @@ def test_calibration_url_auto_means_the_sensors_own_xml(tmp_path):
     from hardware.hal import build_hal
     from hardware.profile import load_profile
 
-    hal = build_hal(load_profile(_netft_profile(tmp_path, address="10.1.2.3",
+    hal = build_hal(load_profile(_netft_profile(tmp_path, address="127.55.0.9",
                                                 calibration_url="auto")))
-    assert hal.ft_sensor.calibration_url == "http://10.1.2.3/netftapi2.xml"
+    assert hal.ft_sensor.calibration_url == "http://127.55.0.9/netftapi2.xml"
     assert hal.ft_sensor.port == 49152
     hal.disconnect()

@@ -132,7 +132,7 @@ def lab(**arm) -> dict:
     (lab(controller="torque"), "devices.arm.controller: 'torque' is not one of "
                                "cartesian_impedance, joint_impedance"),
     (lab(host="my robot"), "devices.arm.host: expected an IP address or host name"),
-    (lab(simulator="franky_sim", host="10.0.0.2"),
+    (lab(simulator="franky_sim", host="fr3.lab.invalid"),
      "devices.arm: with simulator: franky_sim the host must be a loopback address"),
     (variant(devices__camera__width=640.5), "devices.camera.width: expected a whole number"),
     (variant(devices__wrist_camera__name="table_cam"),
