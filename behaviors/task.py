@@ -44,9 +44,12 @@ class RelocateTarget(py_trees.behaviour.Behaviour):
         self.board.register_key(TARGET_KEY, access=Access.WRITE)
 
     def update(self) -> Status:
-        old = self.board.get(TARGET_KEY)
-        same = [o for o in self.board.get(OBJECTS_KEY)
-                if o.kind == old.kind and o.color == old.color]
+        old = self.board.get(TARGET_KEY) if self.board.exists(TARGET_KEY) else None
+        if old is None:
+            self.feedback_message = "no target to find again"
+            return Status.FAILURE
+        objects = self.board.get(OBJECTS_KEY) if self.board.exists(OBJECTS_KEY) else None
+        same = [o for o in objects or [] if o.kind == old.kind and o.color == old.color]
         if not same:
             self.feedback_message = f"the {old.label} is gone"
             return Status.FAILURE

@@ -76,3 +76,57 @@ def test_a_hardware_error_becomes_failure_naming_the_device():
     assert b.status == Status.RUNNING
     b.stop(Status.INVALID)  # does not raise
     assert b.feedback_message == "arm fault: gone"
+
+
+class DeadDevice:
+    """A device that stopped answering: every call raises ``DeviceFault``."""
+
+    def __init__(self, name: str) -> None:
+        self.name = name
+
+    def __getattr__(self, attr: str):
+        def call(*args, **kwargs):
+            raise DeviceFault(f"{self.name}: no answer for 0.5 s")
+        return call
+
+
+def dead_hal():
+    from hardware.hal import HAL
+    from hardware.profile import load_profile
+
+    names = ("arm", "gripper", "ft_sensor", "camera", "human", "speech_in", "speech_out")
+    return HAL(load_profile("sim"), **{n: DeadDevice(n) for n in names})
+
+
+CALL_A_DEVICE_FIRST = {"ContactForceLimit", "SpeedAndSeparation", "Perceive", "Listen", "Say",
+                       "MoveArm", "ComputeHandoverPose", "HandOver", "OpenGripper",
+                       "HoldingSomething"}
+
+
+def test_no_behaviour_of_the_registry_lets_a_dead_device_escape_tick():
+    """Every behaviour a tree file can name, set up on devices that no longer answer: each
+    tick ends in a status, never an exception, and one that needs a device fails naming it."""
+    from behaviors.registry import REGISTRY, REQUIRED
+    from behaviors.safety.behaviour import safety_board
+
+    required = {("MoveArm", "target"): "home", ("Say", "text"): "hello"}
+    for spec in REGISTRY.values():
+        py_trees.blackboard.Blackboard.clear()
+        safety_board()
+        given = {p.name: required[(spec.id, p.name)] for p in spec.params
+                 if (spec.id, p.name) in required or p.default is REQUIRED}
+        behaviour = spec.build(spec.id, given)
+        behaviour.setup(hal=dead_hal())
+        deadline = time.monotonic() + 3.0  # HandOver first settles (wall clock: no sim here)
+        behaviour.tick_once()
+        while behaviour.status == Status.RUNNING and time.monotonic() < deadline:
+            time.sleep(0.01)
+            behaviour.tick_once()
+        if spec.id == "EmergencyStop":
+            assert behaviour.status == Status.SUCCESS  # nothing pressed: no device asked
+            continue
+        assert behaviour.status == Status.FAILURE, spec.id
+        if spec.id in CALL_A_DEVICE_FIRST:
+            assert "no answer" in behaviour.feedback_message, (spec.id, behaviour.feedback_message)
+        else:  # on an empty blackboard they stop before any device, saying what is missing
+            assert behaviour.feedback_message, spec.id

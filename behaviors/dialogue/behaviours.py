@@ -43,6 +43,7 @@ from behaviors.dialogue.resolve import (
     resolve,
 )
 from behaviors.dialogue.texts import COMPOSERS
+from behaviors.work import fails_on_hardware_error
 from language.parse import Parse, parse
 
 STOP_KEY = "/safety/stop_requested"
@@ -273,6 +274,7 @@ class _DialogueBehaviour(py_trees.behaviour.Behaviour):
         return Status.FAILURE
 
 
+@fails_on_hardware_error
 class Listen(_DialogueBehaviour):
     """Listen for one utterance (optionally after saying ``prompt``); on silence re-prompt
     ``reprompts`` times, then fail with ``/task/outcome`` = ``silence_outcome``. SUCCESS once
@@ -310,6 +312,7 @@ class Listen(_DialogueBehaviour):
         return Status.SUCCESS
 
 
+@fails_on_hardware_error
 class Understand(_DialogueBehaviour):
     """Turn the last utterance into a target. A request that matches one object → SUCCESS with
     ``/dialogue/target``; several → SUCCESS with an ambiguous ``/dialogue/resolution`` (Clarify
@@ -378,6 +381,7 @@ class Understand(_DialogueBehaviour):
         return self.outcome("not_found", res.reply)
 
 
+@fails_on_hardware_error
 class Clarify(_DialogueBehaviour):
     """Ask the open question of an ambiguous resolution until the answer picks one object
     (``max_attempts`` questions). SUCCESS at once when nothing is ambiguous. no/cancel or
@@ -451,6 +455,7 @@ class Clarify(_DialogueBehaviour):
         return Status.RUNNING
 
 
+@fails_on_hardware_error
 class Confirm(_DialogueBehaviour):
     """"Shall I bring you the red cup?" — SUCCESS only on yes. no/cancel → ``declined``;
     silence → re-asked ``reasks`` times, then counts as no (``declined``); a correction
@@ -529,6 +534,7 @@ class Confirm(_DialogueBehaviour):
         return Status.RUNNING
 
 
+@fails_on_hardware_error
 class Say(_DialogueBehaviour):
     """Say a sentence: ``text``, or the string at blackboard ``text_key``, or the one the
     composer named ``compose`` makes from the blackboard (``behaviors.dialogue.texts``).

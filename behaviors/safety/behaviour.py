@@ -10,6 +10,7 @@ import py_trees
 from py_trees.common import Access, Status
 
 from behaviors.safety.zones import Separation, allowed_speed
+from behaviors.work import fails_on_hardware_error
 from hardware.interfaces import CommandRejected, HardwareError, MotionStatus
 
 
@@ -169,6 +170,7 @@ def latch_motion(hal) -> None:
         hal.gripper = _LatchedGripper(hal.gripper, latch)
 
 
+@fails_on_hardware_error
 class EmergencyStop(py_trees.behaviour.Behaviour):
     """FAILURE while the emergency stop is pressed (console, scenario event, or a spoken
     "stop"); the arm was halted by whoever pressed it, and is halted again here."""
@@ -196,6 +198,7 @@ class EmergencyStop(py_trees.behaviour.Behaviour):
         return Status.SUCCESS
 
 
+@fails_on_hardware_error
 class ContactForceLimit(py_trees.behaviour.Behaviour):
     """FAILURE (and the arm stopped) once the wrist F/T sensor or the arm's external wrench
     estimate exceeds the profile's contact force limit."""
@@ -240,6 +243,7 @@ class ContactForceLimit(py_trees.behaviour.Behaviour):
         return Status.FAILURE
 
 
+@fails_on_hardware_error
 class SpeedAndSeparation(py_trees.behaviour.Behaviour):
     """Caps the arm's TCP speed by the person's distance to the TCP (always SUCCESS: a
     protective stop pauses the motion, which resumes when the person steps back)."""

@@ -5,8 +5,18 @@ from __future__ import annotations
 
 import enum
 from dataclasses import dataclass
+from typing import Protocol
 
-from hardware.profile import SafetyLimits
+
+class SeparationLimits(Protocol):
+    """What the monitor needs of a profile's safety limits (``hardware.profile.SafetyLimits``
+    has it; this module depends on no layer)."""
+
+    max_tcp_speed_mps: float
+    reduced_tcp_speed_mps: float
+    intimate_m: float
+    personal_m: float
+    social_m: float
 
 
 class Zone(str, enum.Enum):
@@ -25,7 +35,7 @@ class Separation:
     reason: str
 
 
-def allowed_speed(distance_m: float | None, limits: SafetyLimits, presenting: bool) -> Separation:
+def allowed_speed(distance_m: float | None, limits: SeparationLimits, presenting: bool) -> Separation:
     """Full speed beyond the social zone, falling linearly to the reduced speed at the edge of
     the personal zone, reduced speed in it, and a protective stop (0) in the intimate zone
     unless the arm is presenting an object for the person to take."""

@@ -16,11 +16,11 @@ from pathlib import Path
 from typing import Any
 
 from hardware.audio.engines import Engine
+from hardware.audio.local import LocalDevice
 from hardware.audio.wavio import AudioFileError, read_wav
 from hardware.interfaces import (
     ConnectionFailed,
     DeviceFault,
-    DeviceNotConnected,
     HardwareError,
     Heard,
     SpeechInput,
@@ -34,29 +34,16 @@ def timeout_heard() -> Heard:
     return Heard("", 0.0, 0.0, "timeout")
 
 
-class _Base(SpeechInput):
+class _Base(LocalDevice, SpeechInput):
     def __init__(self, clock: Clock | None = None) -> None:
         self._clock = clock or time.monotonic
-        self._connected = False
         self._deadline: float | None = None
         self._result: Heard | None = None
         self._vocabulary: list[str] = []
         self._context: str | None = None
 
-    def connect(self) -> None:
-        self._connected = True
-
-    def disconnect(self) -> None:
-        self.cancel() if self._connected else None
-        self._connected = False
-
-    @property
-    def is_connected(self) -> bool:
-        return self._connected
-
-    def _check(self) -> None:
-        if not self._connected:
-            raise DeviceNotConnected(f"{self.name} is not connected")
+    def _stop(self) -> None:
+        self.cancel()
 
     def set_vocabulary(self, words: list[str]) -> None:
         self._vocabulary = list(words)

@@ -25,10 +25,10 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import TextIO
 
+from hardware.audio.local import LocalDevice
 from hardware.interfaces import (
     ConnectionFailed,
     DeviceFault,
-    DeviceNotConnected,
     SpeechOutput,
     SpeechProgress,
 )
@@ -99,10 +99,9 @@ def synthesize_wav(text: str, path: str | Path, voice: str | None = None,
     return path
 
 
-class _SpeechBase(SpeechOutput):
+class _SpeechBase(LocalDevice, SpeechOutput):
     def __init__(self, clock: Clock | None = None) -> None:
         self._clock = clock
-        self._connected = False
         self._lock = threading.Lock()
         self._progress = SpeechProgress(done=True)
         self._started = 0.0
@@ -110,21 +109,8 @@ class _SpeechBase(SpeechOutput):
         self._interrupt = threading.Event()
         self.spoken: list[str] = []  # every sentence said, for tests and run records
 
-    def connect(self) -> None:
-        self._connected = True
-
-    def disconnect(self) -> None:
-        if self._connected:
-            self.interrupt()
-        self._connected = False
-
-    @property
-    def is_connected(self) -> bool:
-        return self._connected
-
-    def _check(self) -> None:
-        if not self._connected:
-            raise DeviceNotConnected(f"{self.name} is not connected")
+    def _stop(self) -> None:
+        self.interrupt()
 
     def _begin(self, text: str) -> None:
         self._check()
