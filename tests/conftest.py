@@ -20,17 +20,31 @@ netguard.install_guard()
 
 def pytest_collection_modifyitems(items):
     """franky-sim paces itself in real time: on a starved machine its 1 kHz loop lags and a
-    motion or a hand-over misses its timing (issue 20 tracks making that deterministic). A
-    test that runs franky-sim gets one rerun; a second failure fails the run, and every rerun
-    is listed in the summary (-rR)."""
+    motion or a hand-over misses its timing (issue 20 tracks making that deterministic). The
+    tests that run it share one xdist group (one worker, one franky-sim at a time), are slow,
+    and get one rerun; a second failure fails the run, and every rerun is listed (-rR)."""
     for item in items:
         if "franka" in item.nodeid:
             item.add_marker(pytest.mark.flaky(reruns=1))
+            item.add_marker(pytest.mark.xdist_group("franky-sim"))
+            item.add_marker(pytest.mark.slow)
+
+
+@pytest.fixture(autouse=True)
+def stays_on_loopback():
+    """A refused attempt to leave the machine fails the test that made it, even where a
+    library swallowed the error (tests/test_loopback.py forgets the ones it provokes)."""
+    before = len(netguard.refusals)
+    yield
+    refused = netguard.refusals[before:]
+    if refused:
+        del netguard.refusals[before:]
+        pytest.fail(f"loopback-only: refused {len(refused)} attempt(s) to leave 127.0.0.0/8: "
+                    f"{refused[:5]}", pytrace=False)
 
 
 def pytest_sessionfinish(session, exitstatus):
-    """A refused attempt to leave the machine fails the run, even where a library swallowed
-    the error (tests/test_loopback.py forgets the ones it provokes)."""
+    """Refusals outside any test (collection, a module's set-up) fail the run too."""
     if netguard.refusals:
         print(f"\nloopback-only: refused {len(netguard.refusals)} attempt(s) to leave "
               f"127.0.0.0/8: {netguard.refusals[:5]}")

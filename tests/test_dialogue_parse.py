@@ -8,7 +8,6 @@ from pathlib import Path
 
 import pytest
 
-from language.parse import normalise, parse, parse_objects
 from behaviors.dialogue.resolve import (
     AMBIGUOUS,
     NOT_FOUND,
@@ -16,6 +15,7 @@ from behaviors.dialogue.resolve import (
     DialogueContext,
     resolve,
 )
+from language.parse import normalise, parse, parse_objects
 
 DATA = Path(__file__).parent / "data"
 SHARED_DEV = Path(__file__).parents[1] / "../shared/data/utterances-dev.tsv"
@@ -28,15 +28,28 @@ class Obj:
     color: str | None
 
 
+COLUMNS = 7  # text, objects, intent, kind, color, target, clarify
+
+
 def _cases(path: Path) -> list[tuple]:
+    """The rows of a cases file; a row without its seven columns is an error, not a skip."""
     rows = []
-    for line in path.read_text().splitlines():
-        if line.startswith("#"):
+    for number, line in enumerate(path.read_text().splitlines(), 1):
+        if line.startswith("#") or not line.strip():
             continue
-        f = line.split("\t")
-        if len(f) == 7:
-            rows.append(tuple(f))
+        fields = line.split("\t")
+        if len(fields) != COLUMNS:
+            raise ValueError(f"{path.name}:{number}: {len(fields)} tab-separated columns, "
+                             f"not {COLUMNS}: {line!r}")
+        rows.append(tuple(fields))
     return rows
+
+
+def test_a_malformed_cases_row_is_an_error(tmp_path) -> None:
+    bad = tmp_path / "cases.tsv"
+    bad.write_text("# text\tobjects\n\nthe red cup\tcup:red\tbring\tcup\tred\t0\n")
+    with pytest.raises(ValueError, match=r"cases.tsv:3: 6 tab-separated columns, not 7"):
+        _cases(bad)
 
 
 def _check(text, objs, intent, kind, color, target, clarify) -> None:

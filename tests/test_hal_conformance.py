@@ -141,9 +141,10 @@ def test_speed_limit_caps_a_running_motion(make_hal, backend):
         assert hal.arm.commanded_tcp_speed() < 0.11
         hal.advance(0.9)
     speeds = []
-    while hal.arm.motion_progress().status == MotionStatus.RUNNING and len(speeds) < 300:
+    for _ in range(100):  # a second of the capped motion (it needs about 4 s to arrive)
         hal.advance(0.01)
         speeds.append(hal.arm.ee_speed())
+    assert hal.arm.motion_progress().status == MotionStatus.RUNNING
     if backend == "mujoco":
         assert max(speeds) < 0.11
     else:
@@ -153,7 +154,10 @@ def test_speed_limit_caps_a_running_motion(make_hal, backend):
     hal.arm.set_speed_limit(0.0)  # a protective pause: the motion waits, it does not fail
     hal.advance(1.0)
     assert hal.arm.ee_speed() < 0.01
-    assert hal.arm.motion_progress().status in (MotionStatus.RUNNING, MotionStatus.REACHED)
+    assert hal.arm.motion_progress().status == MotionStatus.RUNNING
+    hal.arm.set_speed_limit(0.5)  # the pause ends: the same motion goes on and arrives
+    assert wait_until(hal, lambda: hal.arm.motion_progress().status != MotionStatus.RUNNING, 8.0)
+    assert hal.arm.motion_progress().status == MotionStatus.REACHED
 
 
 @pytest.mark.parametrize("backend", BACKENDS)

@@ -45,8 +45,8 @@ def test_the_suite_runs_in_loopback_only_mode():
 
 @pytest.fixture(autouse=True)
 def forget_provoked_refusals():
-    """The refusals a test here provokes on purpose are not the suite's (conftest fails the
-    run on any other)."""
+    """The refusals a test here provokes on purpose are not the suite's (conftest fails a
+    test on any other)."""
     before = len(netguard.refusals)
     yield
     del netguard.refusals[before:]

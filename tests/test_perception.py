@@ -525,6 +525,12 @@ def busy_worker():
         gate.set()
 
 
+def drain_worker() -> None:
+    """Wait until everything handed to the one worker thread so far is over (it runs jobs in
+    order, so a job submitted now runs last)."""
+    behaviour_module._shared_worker().submit(lambda: None).result(timeout=10.0)
+
+
 def tick_until_done(behaviour: Perceive, timeout_s: float = 10.0) -> list[Status]:
     """Tick until the behaviour leaves RUNNING; every tick must leave feedback."""
     statuses = []
@@ -604,8 +610,8 @@ def test_perceive_halted_drops_its_result(sim, blackboard):
             perceive_.stop(Status.INVALID)  # a higher priority took over
         assert perceive_.status == Status.INVALID
         assert perceive_.feedback_message == "cancelled"
-        time.sleep(0.3)  # the abandoned capture finishes in the background ...
-        assert not blackboard.exists(OBJECTS_KEY)  # ... and is never written
+        drain_worker()  # whatever was handed to the worker is over ...
+        assert not blackboard.exists(OBJECTS_KEY)  # ... and its result was never written
     finally:
         perceive_.shutdown()
 
@@ -636,7 +642,7 @@ def test_perceive_can_capture_in_the_worker_and_times_out(sim, blackboard):
     assert statuses[-1] == Status.FAILURE and Status.RUNNING in statuses
     assert slow.feedback_message == "no perception result within 0.1 s"
     assert time.monotonic() - t0 < 0.4  # it did not wait for the camera
-    time.sleep(0.5)  # let the hung capture end before the next test uses the thread
+    drain_worker()  # the hung capture ends before the next test uses the thread
 
 
 def test_perceive_fails_when_no_table_is_in_view(sim, blackboard):
