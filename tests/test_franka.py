@@ -170,3 +170,34 @@ def test_franka_profile_fields_are_checked(tmp_path):
         with pytest.raises(ConfigError, match=words) as err:
             load_profile(str(path))
         assert str(err.value).startswith(f"{path}: devices.arm")
+
+
+def freeze(pid: int, seconds: float) -> None:
+    """Stop process ``pid`` for ``seconds`` (SIGSTOP, then SIGCONT from a child shell)."""
+    subprocess.Popen(["sh", "-c", f"kill -STOP {pid}; sleep {seconds}; kill -CONT {pid}"])
+
+
+def test_a_control_loop_that_misses_its_deadlines_stops_the_arm_like_an_fr3(make_hal):
+    """Our process (franky's 1 kHz loop) stalls 100 ms mid-motion: franky-sim aborts the
+    motion with libfranka's communication_constraints_violation, as an FR3 does after 20
+    missed cycles, instead of jumping to the late command (issue 20: a yanked hand); the next
+    motion runs. A stalled simulator only pauses sim time: the motion goes on."""
+    import os
+
+    hal = make_hal("franka")
+    arm = hal.arm
+    arm.move_to_pose(top_down(0.45, 0.30, 0.30), 0.5)
+    assert wait_for(lambda: arm.ee_speed() > 0.1, 3.0)
+    freeze(os.getpid(), 0.1)
+    time.sleep(0.05)  # the stop lands while we sleep
+    assert wait_for(lambda: arm.motion_progress().status != MotionStatus.RUNNING, 5.0)
+    progress = arm.motion_progress()
+    assert progress.status == MotionStatus.FAILED
+    assert "missed its 1 ms deadlines (communication_constraints_violation)" in progress.message
+    assert wait_for(lambda: arm.ee_speed() < 0.01, 2.0)  # held where it stopped
+    np.testing.assert_array_less(np.abs(hal.ft_sensor.wrench().force), 10.0)  # not yanked
+    arm.move_to_pose(top_down(0.55, -0.10, 0.30), 0.5)
+    assert wait_for(lambda: arm.ee_speed() > 0.05, 3.0)
+    freeze(arm.simulator.pid, 0.1)
+    assert wait_for(lambda: arm.motion_progress().status != MotionStatus.RUNNING, 10.0)
+    assert arm.motion_progress().status == MotionStatus.REACHED, arm.motion_progress().message

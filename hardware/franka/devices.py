@@ -281,6 +281,16 @@ def _rotation_angle(a: np.ndarray, b: np.ndarray) -> float:
     return math.acos(float(np.clip((np.trace(a.T @ b) - 1) / 2, -1.0, 1.0)))
 
 
+def abort_reason(exception: str, errors: str) -> str:
+    """One line on why the robot aborted a motion, from libfranka's exception (its first
+    line; the rest is packet statistics) and the motion's error flags."""
+    if "communication_constraints_violation" in exception + errors:
+        return ("aborted by the robot: the control loop missed its 1 ms deadlines "
+                "(communication_constraints_violation); the arm stopped where it was")
+    return f"aborted by the robot: {exception.splitlines()[0] if exception else ''} " \
+           f"{errors}".strip()
+
+
 class FrankaArm(_FrankyDevice, Arm):
     """An FR3 through franky. ``controller`` is libfranka's internal controller:
     ``cartesian_impedance`` makes ``set_stiffness`` act (10..3000 N/m, 1..300 N·m/rad)."""
@@ -510,7 +520,7 @@ class FrankaArm(_FrankyDevice, Arm):
             errors = str(robot.state.last_motion_errors)
             recovered = robot.recover_from_errors()
             m.status = MotionStatus.FAILED
-            m.message = f"aborted by the robot: {exc} {errors}".strip()
+            m.message = abort_reason(str(exc), errors)
             if not recovered:
                 self._fault = f"reported an error: {exc}; automatic error recovery failed"
             return

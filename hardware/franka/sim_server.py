@@ -82,7 +82,13 @@ def make_simulator(world):
         def state(self):
             # libfranka reports the wrench the robot applies: the opposite of the environment's
             wrench = (*(-world.external_force), 0.0, 0.0, 0.0)
-            return super().state.replace(O_F_ext_hat_K=tuple(float(x) for x in wrench))
+            state = super().state.replace(O_F_ext_hat_K=tuple(float(x) for x in wrench))
+            if self.errors:
+                flags = tuple(i in self.errors for i in range(len(state.last_motion_errors)))
+                state = state.replace(last_motion_errors=flags, reflex_reason=flags)
+            return state
+
+    WorldRobot.errors = ()  # indices of the error flags the next states report (see below)
 
     class WorldSimulator(BaseSimulator):
         def __init__(self) -> None:
@@ -101,6 +107,46 @@ def make_simulator(world):
             world.step()
 
     return WorldSimulator()
+
+
+# the flag's index among the robot state's error flags (libfranka-common's robot::Error enum)
+COMMUNICATION_CONSTRAINTS_VIOLATION = 25
+MAX_MISSED_COMMANDS = 20  # an FR3 stops after 20 control cycles in a row without a command
+
+
+def enforce_communication_constraints(robot_server, robot,
+                                      max_missed: int = MAX_MISSED_COMMANDS) -> None:
+    """What an FR3's Control does and franky-sim does not: a motion whose controller misses
+    ``max_missed`` 1 ms cycles in a row (a starved control loop) is aborted with a reflex,
+    ``communication_constraints_violation``, and the arm holds where it is. franky-sim would
+    instead keep the last command and jump to the late one, and a jump yanks the hand (the
+    wrist F/T reads tens of newtons after a 50 ms stall; issue 20). The error flags clear with
+    the next motion (franky recovers from errors before it starts one)."""
+    from franky_sim.franka_robot_protocol import MoveStatus, RobotCommand
+    from franky_sim.franka_server import BaseCommand
+
+    post_process, start_motion = robot_server._post_process_commands, robot_server.start_motion
+    missed = 0
+
+    def guarded_post_process() -> None:
+        nonlocal missed
+        fresh = robot_server._FrankaRobotServer__has_new_command
+        missed = 0 if fresh or not robot_server.current_motion_id else missed + 1
+        if missed >= max_missed:
+            motion_id, missed = robot_server.current_motion_id, 0
+            robot.errors = (COMMUNICATION_CONSTRAINTS_VIOLATION,)
+            robot_server.stop_motion(send_preemption_signal=False)
+            BaseCommand.send_response(robot_server._tcp_socket, RobotCommand.kMove, motion_id,
+                                      MoveStatus.kReflexAborted)
+        post_process()
+
+    def clearing_start_motion(*args, **kwargs):
+        nonlocal missed
+        robot.errors, missed = (), 0
+        return start_motion(*args, **kwargs)
+
+    robot_server._post_process_commands = guarded_post_process
+    robot_server.start_motion = clearing_start_motion
 
 
 class Link:
@@ -172,6 +218,7 @@ def main() -> None:
         print(f"FAILED cannot bind {config['host']}:1337/1338: {exc}", flush=True)
         sys.exit(3)
 
+    enforce_communication_constraints(server.robot_servers[0], sim.robot)
     gripper_server = server.robot_servers[0].gripper_server
     start_grasp = gripper_server.start_grasp
 
