@@ -10,6 +10,7 @@ import time
 import numpy as np
 import pytest
 from conftest import wait_until
+from py_trees.common import Status
 
 from hardware.interfaces import (
     CommandRejected,
@@ -377,3 +378,37 @@ def test_every_reading_is_stamped_on_the_hal_clock(make_hal, backend):
     # non-decreasing: franky-sim's clock stands still while it renders a camera frame, and the
     # Net F/T emulator streams on meanwhile
     assert np.all(np.diff(times) >= 0) and now - 0.1 < times[0] and times[-1] <= late + 0.01
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_the_contact_force_guard_stops_the_arm_within_a_tick(make_hal, backend):
+    """The hand pressed down onto the table: the guard trips on the first tick after a wrist
+    F/T sample crossed the limit (it reads every sample since the previous tick), and the arm
+    stands still soon after."""
+    from app.runner import reset_blackboard
+    from behaviors.safety.behaviour import ContactForceLimit
+
+    hal = make_hal(backend)
+    reset_blackboard()
+    guard = ContactForceLimit()
+    guard.setup(hal=hal)
+    limit, tick_s = guard.limit, 0.02
+    assert move(hal, top_down(0.50, 0.0, 0.08)).status == MotionStatus.REACHED
+    hal.advance(0.5)
+    hal.ft_sensor.tare()
+    hal.arm.move_to_pose(top_down(0.50, 0.0, -0.10), 0.05)  # 10 cm into the table
+    guard.tick_once()
+    start = hal.now()
+    while guard.status == Status.SUCCESS and hal.now() - start < 8.0:
+        hal.advance(tick_s)
+        guard.tick_once()
+    assert guard.status == Status.FAILURE, guard.feedback_message
+    assert guard.feedback_message.startswith("contact force")
+    tripped = hal.now()
+    times, forces = hal.ft_sensor.history(tripped - 2.0)
+    over = times[np.linalg.norm(forces, axis=1) > limit]
+    ext_over = hal.arm.external_wrench().force_norm > limit
+    assert len(over) or ext_over
+    if len(over):  # a tick at most from the first sample over the limit to the trip
+        assert tripped - over[0] <= tick_s + 0.005, (tripped - over[0])
+    assert wait_until(hal, lambda: hal.arm.ee_speed() < 0.005, 0.5)

@@ -3,6 +3,7 @@ every tick; a FAILURE here invalidates the task (whose behaviours then stop thei
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -201,13 +202,16 @@ class EmergencyStop(py_trees.behaviour.Behaviour):
 @fails_on_hardware_error
 class ContactForceLimit(py_trees.behaviour.Behaviour):
     """FAILURE (and the arm stopped) once the wrist F/T sensor or the arm's external wrench
-    estimate exceeds the profile's contact force limit."""
+    estimate exceeds the profile's contact force limit. It reads every F/T sample since the
+    previous tick (the sensor's history), not only the newest: a spike shorter than a tick
+    trips it on the next tick."""
 
     def __init__(self, name: str = "Contact force within limit") -> None:
         super().__init__(name)
         self.board = safety_board()
         self.hal = None
         self.tripped = ""
+        self.seen_s = -math.inf  # the stamp of the newest F/T sample read
 
     def setup(self, **kwargs) -> None:
         self.hal = kwargs["hal"]
@@ -218,7 +222,7 @@ class ContactForceLimit(py_trees.behaviour.Behaviour):
             self.feedback_message = self.tripped
             return Status.FAILURE
         try:
-            ft = self.hal.ft_sensor.wrench().force_norm
+            ft = self._wrist_force()
             ext = self.hal.arm.external_wrench()
         except HardwareError as exc:
             return self._trip(f"force sensing lost: {exc}", "device_fault")
@@ -229,6 +233,14 @@ class ContactForceLimit(py_trees.behaviour.Behaviour):
                               "force_limit")
         self.feedback_message = f"{force:.1f} N (limit {self.limit:.0f} N)"
         return Status.SUCCESS
+
+    def _wrist_force(self) -> float:
+        """The largest F/T force (N) among the samples since the previous tick."""
+        times, forces = self.hal.ft_sensor.history(self.seen_s)
+        if not len(times):
+            return self.hal.ft_sensor.wrench().force_norm
+        self.seen_s = float(times[-1])
+        return float(np.max(np.linalg.norm(forces, axis=1)))
 
     def _trip(self, message: str, kind: str) -> Status:
         try:
