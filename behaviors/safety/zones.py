@@ -35,7 +35,8 @@ class Separation:
     reason: str
 
 
-def allowed_speed(distance_m: float | None, limits: SeparationLimits, presenting: bool) -> Separation:
+def allowed_speed(distance_m: float | None, limits: SeparationLimits,
+                  presenting: bool) -> Separation:
     """Full speed beyond the social zone, falling linearly to the reduced speed at the edge of
     the personal zone, reduced speed in it, and a protective stop (0) in the intimate zone
     unless the arm is presenting an object for the person to take."""
