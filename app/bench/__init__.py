@@ -14,6 +14,7 @@ BENCHES = {
     "drivers": "app.bench.drivers",
     "grasp": "app.bench.grasp",
     "tree": "app.bench.tree",
+    "putback": "app.bench.putback",
 }
 
 

@@ -1,0 +1,177 @@
+"""``handover bench putback``: runs in which nobody takes the object, so the robot puts it back
+(issue 20): the person never reaches for it, or walks away during the task and never comes
+back. Random objects, positions, people and moments, on ``sim`` and ``franka_sim``, each batch
+once on a quiet machine and once beside a CPU hog (a busy process per core). Figures: outcome
+``not_taken`` in every run, the largest contact force of each run, and the maximum and p99 of
+the contact force the safety guard read on the ticks of the put-back.
+
+``HANDOVER_BENCH_PUTBACK_RUNS`` sets the runs per batch (default 30); a franka_sim run takes
+about a minute of wall time on 2 cores (franky-sim paces itself in real time).
+"""
+
+from __future__ import annotations
+
+import math
+import multiprocessing
+import os
+import tempfile
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+
+from app.bench import Result, percentile
+from app.bench.scenarios import PEOPLE, PHRASES, YES, _place
+from app.core import Run, open_hal, open_record, run_profile
+from app.runner import board
+from app.scenario import Scenario, parse_scenario
+from hardware.franka.sim import free_loopback_host
+from hardware.profile import load_profile
+from language.vocabulary import COLORS, KINDS
+from trees import PRODUCT_TREE
+from trees.document import read as read_tree
+
+RUNS = int(os.environ.get("HANDOVER_BENCH_PUTBACK_RUNS", "30"))
+FIRST_SEED = 2000
+PROFILES = ("sim", "franka_sim")
+
+
+def putback_steps() -> set[str]:
+    """The names of the product tree's put-back steps (its PutBack subtree)."""
+    return {node.label for node, _ in read_tree(PRODUCT_TREE).trees["PutBack"].walk()}
+
+
+def random_putback_scenario(seed: int) -> Scenario:
+    """Someone asks for an object and then does not take it: half never reach for it, half
+    walk away at a random moment of the task to a far corner and stay there."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 4))
+    kinds = [str(k) for k in rng.choice(KINDS, n)]
+    colors = [str(c) for c in rng.choice(COLORS, n)]
+    for i in range(n):
+        while (kinds[i], colors[i]) in set(zip(kinds[:i], colors[:i])):
+            colors[i] = str(rng.choice(COLORS))
+    spots = _place(rng, kinds)
+    target = int(rng.integers(n))
+    mention = f"{colors[target]} {kinds[target]}"
+    person = PEOPLE[int(rng.integers(len(PEOPLE)))]
+    walks_away = bool(rng.random() < 0.5)
+    data = {
+        "name": f"put back #{seed}: {mention}, "
+                f"{'walks away' if walks_away else 'never takes it'}",
+        "seed": seed,
+        "scene": {"objects": [
+            {"kind": k, "color": c, "at": [round(x, 3), round(y, 3)],
+             "yaw": round(float(rng.uniform(-math.pi, math.pi)), 3)}
+            for k, c, (x, y) in zip(kinds, colors, spots)]},
+        "human": {"position": list(person), "takes_object": walks_away,
+                  "pull_force": round(float(rng.uniform(8, 20)), 1)},
+        "dialogue": [{"say": str(rng.choice(PHRASES)).format(o=mention)},
+                     {"say": str(rng.choice(YES))}],
+        "expect": {"outcome": "not_taken"},
+    }
+    if walks_away:
+        far = [round(float(rng.uniform(1.0, 1.2)), 2),
+               round(math.copysign(float(rng.uniform(2.5, 2.9)), person[1]), 2)]
+        data["events"] = [{"at": round(float(rng.uniform(4.0, 14.0)), 1), "human_to": far}]
+    return parse_scenario(data, Path(f"putback-{seed}.yaml"))
+
+
+def run_one(scenario: Scenario, profile_name: str, record_dir: Path,
+            steps: set[str]) -> dict:
+    """One run; its outcome, the largest contact force, and the forces during put-back."""
+    profile = load_profile(profile_name)
+    if profile_name == "franka_sim":  # an address of its own: never meets another franky-sim
+        home = profile.devices["arm"]["host"]
+        for device in profile.devices.values():
+            for key, value in device.items():
+                if isinstance(value, str) and home in value:
+                    device[key] = value.replace(home, HOST[0])
+    profile = run_profile(profile, scenario)[0]
+    record = open_record(record_dir, scenario, scenario.seed, profile.name)
+    forces: list[float] = []
+    hal = run = None
+    out = {"outcome": "failed", "reason": ""}
+
+    def watch(snap) -> None:
+        if any(b.status == "RUNNING" and b.name in steps for b in snap.behaviours):
+            forces.append(float(board()["/safety/status"].contact_force_n))
+
+    try:
+        hal = open_hal(profile, scenario, scenario.seed, lockstep=True)
+        run = Run(hal, scenario, record=record)
+        out = run.play(watch)
+    finally:
+        if run is not None:
+            run.finish(dict(out))
+        else:
+            record.close()
+        if hal is not None:
+            hal.disconnect()
+    return {"outcome": out["outcome"], "reason": out.get("reason", ""),
+            "max_force_n": out.get("max_contact_force_n", 0.0), "putback_forces": forces}
+
+
+HOST = [""]
+
+
+def _spin() -> None:
+    while True:
+        pass
+
+
+@contextmanager
+def cpu_hog(on: bool):
+    """A busy process per core beside the runs (``on``), stopped afterwards."""
+    procs = [multiprocessing.Process(target=_spin, daemon=True)
+             for _ in range(os.cpu_count() or 1)] if on else []
+    for p in procs:
+        p.start()
+    try:
+        yield
+    finally:
+        for p in procs:
+            p.terminate()
+            p.join()
+
+
+def batch(profile_name: str, hog: bool, steps: set[str], record_dir: Path) -> dict:
+    load = "hog" if hog else "quiet"
+    runs, started = [], time.monotonic()
+    with cpu_hog(hog):
+        for i, seed in enumerate(range(FIRST_SEED, FIRST_SEED + RUNS)):
+            scenario = random_putback_scenario(seed)
+            print(f"putback {profile_name} {load} {i + 1}/{RUNS}: {scenario.name} ...",
+                  flush=True)
+            r = run_one(scenario, profile_name, record_dir, steps)
+            runs.append(r)
+            print(f"  {r['outcome']}, max {r['max_force_n']:.1f} N"
+                  f"{', ' + r['reason'] if r['reason'] else ''} "
+                  f"({time.monotonic() - started:.0f} s so far)", flush=True)
+    putback = [f for r in runs for f in r["putback_forces"]]
+    wrong = [f"{FIRST_SEED + i}: {r['outcome']} {r['reason']}".strip()
+             for i, r in enumerate(runs) if r["outcome"] != "not_taken"]
+    return {"not_taken_pct": round(100.0 * (len(runs) - len(wrong)) / len(runs), 1),
+            "max_force_n": round(max(r["max_force_n"] for r in runs), 1),
+            "putback_force_n_max": round(max(putback), 1) if putback else None,
+            "putback_force_n_p99": round(percentile(putback, 99), 1) if putback else None,
+            "wrong": wrong[:5]}
+
+
+def run() -> Result:
+    result = Result("putback")
+    steps = putback_steps()
+    HOST[0] = free_loopback_host()
+    with tempfile.TemporaryDirectory() as tmp:
+        for profile_name in PROFILES:
+            for hog in (False, True):
+                prefix = f"{profile_name}_{'hog' if hog else 'quiet'}"
+                figures = batch(profile_name, hog, steps, Path(tmp))
+                for key, value in figures.items():
+                    result.figures[f"{prefix}_{key}"] = value
+                result.goal(f"{prefix}_not_taken_pct", ">=", 100.0)
+                result.goal(f"{prefix}_max_force_n", "<=",
+                            load_profile(profile_name).safety.max_contact_force_n)
+    result.figures["runs_per_batch"] = RUNS
+    return result
