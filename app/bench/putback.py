@@ -6,7 +6,8 @@ once on a quiet machine and once beside a CPU hog (a busy process per core). Fig
 the contact force the safety guard read on the ticks of the put-back.
 
 ``HANDOVER_BENCH_PUTBACK_RUNS`` sets the runs per batch (default 30); a franka_sim run takes
-about a minute of wall time on 2 cores (franky-sim paces itself in real time).
+about a minute of wall time on 2 cores (franky-sim paces itself in real time). The record of
+every run that does not end ``not_taken`` is kept in ``runs/bench-putback/``.
 """
 
 from __future__ import annotations
@@ -14,6 +15,7 @@ from __future__ import annotations
 import math
 import multiprocessing
 import os
+import shutil
 import tempfile
 import time
 from contextlib import contextmanager
@@ -35,6 +37,7 @@ from trees.document import read as read_tree
 RUNS = int(os.environ.get("HANDOVER_BENCH_PUTBACK_RUNS", "30"))
 FIRST_SEED = 2000
 PROFILES = ("sim", "franka_sim")
+KEPT = Path("runs") / "bench-putback"  # the records of the runs that did not end not_taken
 
 
 def putback_steps() -> set[str]:
@@ -110,7 +113,8 @@ def run_one(scenario: Scenario, profile_name: str, record_dir: Path,
         if hal is not None:
             hal.disconnect()
     return {"outcome": out["outcome"], "reason": out.get("reason", ""),
-            "max_force_n": out.get("max_contact_force_n", 0.0), "putback_forces": forces}
+            "max_force_n": out.get("max_contact_force_n", 0.0), "putback_forces": forces,
+            "record": str(record.path)}
 
 
 HOST = [""]
@@ -145,12 +149,15 @@ def batch(profile_name: str, hog: bool, steps: set[str], record_dir: Path) -> di
             print(f"putback {profile_name} {load} {i + 1}/{RUNS}: {scenario.name} ...",
                   flush=True)
             r = run_one(scenario, profile_name, record_dir, steps)
+            if r["outcome"] != "not_taken":  # its record is kept, to be looked at
+                KEPT.mkdir(parents=True, exist_ok=True)
+                r["record"] = str(shutil.copy(r["record"], KEPT))
             runs.append(r)
             print(f"  {r['outcome']}, max {r['max_force_n']:.1f} N"
                   f"{', ' + r['reason'] if r['reason'] else ''} "
                   f"({time.monotonic() - started:.0f} s so far)", flush=True)
     putback = [f for r in runs for f in r["putback_forces"]]
-    wrong = [f"{FIRST_SEED + i}: {r['outcome']} {r['reason']}".strip()
+    wrong = [f"{FIRST_SEED + i}: {r['outcome']} {r['reason']} ({r['record']})"
              for i, r in enumerate(runs) if r["outcome"] != "not_taken"]
     return {"not_taken_pct": round(100.0 * (len(runs) - len(wrong)) / len(runs), 1),
             "max_force_n": round(max(r["max_force_n"] for r in runs), 1),

@@ -226,11 +226,13 @@ class ContactForceLimit(py_trees.behaviour.Behaviour):
             ext = self.hal.arm.external_wrench()
         except HardwareError as exc:
             return self._trip(f"force sensing lost: {exc}", "device_fault")
-        force = max(ft, ext.force_norm if ext is not None else 0.0)
+        ext_n = ext.force_norm if ext is not None else 0.0
+        force = max(ft, ext_n)
         self.board.get("/safety/status").contact_force_n = force
         if force > self.limit:
-            return self._trip(f"contact force {force:.0f} N above the {self.limit:.0f} N limit",
-                              "force_limit")
+            source = "the wrist F/T sensor" if ft >= ext_n else "the arm's external wrench"
+            return self._trip(f"contact force {force:.0f} N above the {self.limit:.0f} N limit "
+                              f"(read by {source})", "force_limit")
         self.feedback_message = f"{force:.1f} N (limit {self.limit:.0f} N)"
         return Status.SUCCESS
 
