@@ -172,3 +172,15 @@ def test_an_estop_until_the_run_ends_is_recorded_and_aborts(tmp_path):
         kinds = [(e["event"], e.get("what") or e.get("source")) for e in events]
         assert ("safety", "estop") in kinds and ("estop", "scenario") in kinds, at
         assert events[-1]["event"] == "outcome" and events[-1]["outcome"] == "aborted"
+
+
+def test_a_person_out_of_reach_is_presented_to_within_the_arms_comfortable_reach():
+    """Someone who walked away to a far corner: the object goes toward them, but not to the
+    workspace corner at the edge of the FR3's reach (issue 20)."""
+    from behaviors.handover.pose import MAX_PRESENT_RADIUS_M
+
+    for body in ([1.08, 2.62], [1.2, -2.9], [3.0, 0.0]):
+        p = choose_handover_position(np.array(body + [0.0]), LIMITS.intimate_m)
+        assert np.linalg.norm(p[:2]) <= MAX_PRESENT_RADIUS_M + 1e-9, body
+        assert np.linalg.norm(p[:2]) > MAX_PRESENT_RADIUS_M - 0.05, body  # still toward them
+        assert np.sign(p[1]) == np.sign(body[1]) or body[1] == 0, body

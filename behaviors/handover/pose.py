@@ -8,6 +8,10 @@ import numpy as np
 # the region the arm presents in: reachable with the object upright, clear of the table
 WORKSPACE_X = (0.30, 0.65)
 WORKSPACE_Y = (-0.45, 0.45)
+# and no farther from the base than this: the workspace's far corners (0.79 m out) put the
+# flange at 93 % of the FR3's reach, where the arm tracks poorly with a load (franka_sim read
+# 67..290 N on the wrist while carrying there for a person who had walked away; issue 20)
+MAX_PRESENT_RADIUS_M = 0.68
 PRESENT_Z_M = 0.30
 PERSON_REACH_M = 0.80
 
@@ -19,6 +23,7 @@ def choose_handover_position(body_xy: np.ndarray, intimate_m: float,
     xs = np.linspace(*WORKSPACE_X, 15)
     ys = np.linspace(*WORKSPACE_Y, 37)
     grid = np.stack(np.meshgrid(xs, ys), axis=-1).reshape(-1, 2)
+    grid = grid[np.linalg.norm(grid, axis=1) <= MAX_PRESENT_RADIUS_M]
     dist = np.linalg.norm(grid - body_xy[:2], axis=1)
     keep = dist >= intimate_m + margin_m
     if not keep.any():  # the person stands on top of the robot: present as far away as we can
