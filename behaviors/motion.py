@@ -1,42 +1,87 @@
 """The one behaviour that moves the arm: it starts a motion and watches it (py_trees
 ``demos/action.py`` style). Its target is one of the named targets in ``TARGETS``, evaluated
 when the behaviour starts, so one class serves every named move of the task and a tree file
-can say which (``<MoveArm target="above_grasp" dz="0.1"/>``)."""
+can say which (``<MoveArm target="above_grasp" dz="0.1"/>``).
+
+The grasp's steps are motions too (``trees/handover.xml``, tree ``ExecuteGrasp``): their
+targets are poses of the grasp being tried (``/grasp/candidate``), and with ``stage`` set a
+motion reports the attempt's stage, and why it failed or timed out, on ``/grasp/stage`` for
+the attempt's record."""
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 import py_trees
 from py_trees.common import Access, Status
 
-from behaviors.work import fails_on_hardware_error
+from behaviors.grasp.behaviour import ACTIVE_KEY as GRASP_KEY  # the Grasp that holds the object
+from behaviors.grasp.behaviour import CANDIDATE_KEY, STAGE_KEY  # the Grasp tried; its stage
+from behaviors.grasp.types import StageReport
+from behaviors.work import fails_on_hardware_error, hardware_feedback
 from hardware.interfaces import HardwareError, MotionStatus
 
-GRASP_KEY = "/grasp/active"  # the Grasp that holds the object (written by ExecuteGrasp)
+CLEAR_M = 0.02  # a TCP at most this far below the transit height is clear of the objects
 
 TARGETS = {  # name: what the arm moves to
     "above_grasp": "the TCP pose of the grasp that holds the object (/grasp/active), "
                    "raised by dz metres",
     "stored": "the TCP pose stored at a blackboard key (pose_key; port pose in a tree file)",
     "home": "the arm's home posture (joint space)",
+    "rise": "straight up to height_m from where the TCP is, before a transit; no motion when "
+            "no transit is needed or the TCP is clear already (at most 2 cm lower)",
+    "transit": "above the pre-grasp of the grasp being tried (/grasp/candidate) at height_m, "
+               "in its orientation; no motion when the TCP is near the pre-grasp already or "
+               "the pre-grasp is at height_m or higher",
+    "pregrasp": "the pre-grasp pose of the grasp being tried (/grasp/candidate)",
+    "grasp": "the TCP pose of the grasp being tried (/grasp/candidate), raised by dz metres",
+    "backoff": "back from where the TCP is along the approach of the grasp being tried "
+               "(/grasp/candidate), by its approach distance",
 }
+CANDIDATE_TARGETS = ("rise", "transit", "pregrasp", "grasp", "backoff")
+HEIGHT_TARGETS = ("rise", "transit")
+DZ_TARGETS = ("above_grasp", "grasp")
+STAGE_LABELS = {"pregrasp": "pre-grasp"}  # how a failure reason names its stage
+
+
+@dataclass(frozen=True)
+class NoMotion:
+    """A target that needs no motion now, and why (the behaviour succeeds at once)."""
+
+    why: str
+
+
+def needs_transit(tcp: np.ndarray, pregrasp: np.ndarray, height_m: float) -> bool:
+    """Whether the way from ``tcp`` to ``pregrasp`` goes up and over at ``height_m``: not
+    when the TCP is near it already (2 cm, about 6 degrees) or it is that high itself."""
+    near = np.linalg.norm(tcp[:3, 3] - pregrasp[:3, 3]) < 0.02 and \
+        np.trace(tcp[:3, :3].T @ pregrasp[:3, :3]) > 2.99
+    return not near and pregrasp[2, 3] < height_m
 
 
 @fails_on_hardware_error
 class MoveArm(py_trees.behaviour.Behaviour):
-    """SUCCESS when the TCP reached the target pose, FAILURE when the motion failed, was
-    stopped, or there is no target; the motion is stopped if the behaviour is cancelled."""
+    """SUCCESS when the TCP reached the target pose (or the target needs no motion), FAILURE
+    when the motion failed, was stopped, or there is no target; the motion is stopped if the
+    behaviour is cancelled. A stopped motion within ``tolerance_m`` of the target counts as
+    arrived unless a contact stopped it."""
 
     def __init__(self, name: str, target: str, speed_mps: float | None = None,
-                 tolerance_m: float = 0.0, dz: float = 0.0, pose_key: str | None = None) -> None:
+                 tolerance_m: float = 0.0, dz: float = 0.0, pose_key: str | None = None,
+                 height_m: float | None = None, stage: str | None = None) -> None:
         super().__init__(name)
         if target not in TARGETS:
             raise ValueError(f"target must be one of {', '.join(TARGETS)}, not {target!r}")
         if bool(pose_key) != (target == "stored"):
             raise ValueError("pose_key goes with target 'stored', and only with it")
-        if dz and target != "above_grasp":
-            raise ValueError("dz goes with target 'above_grasp', and only with it")
+        if dz and target not in DZ_TARGETS:
+            raise ValueError(f"dz goes with target {' or '.join(DZ_TARGETS)}, and only with them")
+        if (height_m is not None) != (target in HEIGHT_TARGETS):
+            raise ValueError(f"height_m goes with target {' or '.join(HEIGHT_TARGETS)}, and "
+                             "only with them")
         self.target, self.dz, self.pose_key = target, dz, pose_key
+        self.height_m, self.stage = height_m, stage or None
         self.speed, self.joints = speed_mps, target == "home"
         # a held load sags an impedance-controlled arm a few millimetres below its target;
         # a motion that stopped that close counts as arrived
@@ -44,36 +89,79 @@ class MoveArm(py_trees.behaviour.Behaviour):
         self.board = self.attach_blackboard_client(name=name)
         for key in self.reads(target, pose_key):
             self.board.register_key(key=key, access=Access.READ)
+        for key in self.writes(self.stage):
+            self.board.register_key(key=key, access=Access.WRITE)
         self.hal = None
         self.started = False
+        self.skipped = ""
 
     @staticmethod
     def reads(target: str, pose_key: str | None = None) -> tuple[str, ...]:
         """The blackboard keys a target reads."""
+        if target in CANDIDATE_TARGETS:
+            return (CANDIDATE_KEY,)
         return {"above_grasp": (GRASP_KEY,), "stored": (pose_key,)}.get(target, ())
 
-    def goal(self) -> np.ndarray | None:
-        """The target's pose (joint posture for ``home``), None when there is none yet."""
+    @staticmethod
+    def writes(stage: str | None) -> tuple[str, ...]:
+        """The blackboard keys a motion writes: a grasp stage's report."""
+        return (STAGE_KEY,) if stage else ()
+
+    def _value(self, key: str):
+        return self.board.get(key) if self.board.exists(key) else None
+
+    def goal(self) -> np.ndarray | NoMotion | None:
+        """The target's pose (joint posture for ``home``), ``NoMotion`` when there is nothing
+        to do, None when there is no target yet."""
         if self.target == "home":
             return self.hal.arm.home_joints
-        key = GRASP_KEY if self.target == "above_grasp" else self.pose_key
-        value = self.board.get(key) if self.board.exists(key) else None
-        if value is None or self.target == "stored":
-            return value
-        pose = value.pose.copy()
-        pose[2, 3] += self.dz
-        return pose
+        if self.target == "stored":
+            return self._value(self.pose_key)
+        if self.target == "above_grasp":
+            grasp = self._value(GRASP_KEY)
+            return None if grasp is None else _raised(grasp.pose, self.dz)
+        grasp = self._value(CANDIDATE_KEY)
+        if grasp is None:
+            return None
+        if self.target == "pregrasp":
+            return grasp.pregrasp.copy()
+        if self.target == "grasp":
+            return _raised(grasp.pose, self.dz)
+        tcp = self.hal.arm.ee_pose()
+        if self.target == "backoff":
+            back = tcp.copy()
+            distance = float(np.linalg.norm(grasp.pose[:3, 3] - grasp.pregrasp[:3, 3])) or 0.10
+            back[:3, 3] -= grasp.approach * distance
+            return back
+        if not needs_transit(tcp, grasp.pregrasp, self.height_m):
+            return NoMotion("the pre-grasp is near" if grasp.pregrasp[2, 3] < self.height_m
+                            else f"the pre-grasp is {self.height_m:.2f} m high or more")
+        if self.target == "rise":
+            if tcp[2, 3] >= self.height_m - CLEAR_M:
+                return NoMotion(f"clear of the objects at {tcp[2, 3]:.2f} m")
+            up = tcp.copy()
+            up[2, 3] = self.height_m
+            return up
+        over = grasp.pregrasp.copy()  # transit
+        over[2, 3] = self.height_m
+        return over
 
     def setup(self, **kwargs) -> None:
         self.hal = kwargs["hal"]
 
     def initialise(self) -> None:
         self.started = False
-        goal = self.goal()
-        if goal is None:
-            self.feedback_message = "no target"
-            return
+        self.skipped = ""
         try:
+            goal = self.goal()
+            if isinstance(goal, NoMotion):
+                self.skipped = self.feedback_message = f"not needed: {goal.why}"
+                return
+            if goal is None:
+                self._report("no target")
+                self.feedback_message = "no target"
+                return
+            self._report()
             if self.joints:
                 self.hal.arm.move_to_joints(goal, self.speed or 0.5)
             else:
@@ -81,15 +169,19 @@ class MoveArm(py_trees.behaviour.Behaviour):
             self.started = True
             self.feedback_message = "moving"
         except HardwareError as exc:
+            self._report(hardware_feedback(exc), fault=True)
             self.feedback_message = f"cannot start: {exc}"
 
     def update(self) -> Status:
+        if self.skipped:
+            return Status.SUCCESS
         if not self.started:
             return Status.FAILURE
         try:
             progress = self.hal.arm.motion_progress()
             speed = self.hal.arm.ee_speed()
         except HardwareError as exc:
+            self._report(hardware_feedback(exc), fault=True)
             self.feedback_message = f"arm fault: {exc}"
             return Status.FAILURE
         if progress.status == MotionStatus.RUNNING:
@@ -102,6 +194,7 @@ class MoveArm(py_trees.behaviour.Behaviour):
                 progress.position_error_m <= self.tolerance_m:
             self.feedback_message = f"arrived within {progress.position_error_m * 1000:.0f} mm"
             return Status.SUCCESS
+        self._report(progress.message)
         return Status.FAILURE
 
     def terminate(self, new_status: Status) -> None:
@@ -112,3 +205,23 @@ class MoveArm(py_trees.behaviour.Behaviour):
             except HardwareError:
                 pass  # already unreachable; the safety layer reports it
         self.started = False
+
+    def on_timeout(self, after_s: float) -> None:
+        """Told by a ``Timeout`` (``trees.document.SimTimeout``) before it stops the motion."""
+        self.feedback_message = f"timed out after {after_s:.0f} s"
+        if self.stage:
+            self.board.set(STAGE_KEY, StageReport(self.stage, self.feedback_message))
+
+    def _report(self, failure: str = "", fault: bool = False) -> None:
+        """A grasp stage's report: started (no failure), or why it failed."""
+        if not self.stage:
+            return
+        label = STAGE_LABELS.get(self.stage, self.stage)
+        reason = failure if fault or not failure else f"{label}: {failure}"
+        self.board.set(STAGE_KEY, StageReport(self.stage, reason, fault))
+
+
+def _raised(pose: np.ndarray, dz: float) -> np.ndarray:
+    raised = pose.copy()
+    raised[2, 3] += dz
+    return raised

@@ -27,7 +27,22 @@ from behaviors.dialogue.behaviours import (
     Understand,
 )
 from behaviors.dialogue.texts import COMPOSERS
-from behaviors.grasp.behaviour import ExecuteGrasp, PlanGrasp
+from behaviors.grasp.behaviour import PlanGrasp
+from behaviors.grasp.execute import (
+    CheckGrip,
+    CheckPlan,
+    CheckWeight,
+    CloseGripper,
+    GiveUp,
+    GripperStopped,
+    KeepGrip,
+    NextGrasp,
+    NoteFailure,
+    NothingToPutDown,
+    OpenForGrasp,
+    SettleAndTare,
+    Weigh,
+)
 from behaviors.handover.behaviour import ComputeHandoverPose, HandOver, OpenGripper
 from behaviors.motion import TARGETS, MoveArm
 from behaviors.perception.behaviour import Perceive
@@ -129,6 +144,7 @@ class NodeSpec:
     params: tuple[Param, ...] = ()
     keys: tuple[Key, ...] = ()
     extra_reads: Callable[[dict[str, Any]], Iterable[str]] | None = None  # by parameter values
+    extra_writes: Callable[[dict[str, Any]], Iterable[str]] | None = None  # by parameter values
 
     def param(self, name: str) -> Param | None:
         return next((p for p in self.params if p.name == name), None)
@@ -148,8 +164,11 @@ class NodeSpec:
             keys += [key for key in self.extra_reads(values) if key]
         return list(dict.fromkeys(keys))
 
-    def writes(self) -> list[str]:
-        return [k.key for k in self.keys if k.access in ("out", "inout")]
+    def writes(self, given: dict[str, Any] | None = None) -> list[str]:
+        keys = [k.key for k in self.keys if k.access in ("out", "inout")]
+        if self.extra_writes is not None:
+            keys += [key for key in self.extra_writes(self.values(given or {})) if key]
+        return list(dict.fromkeys(keys))
 
     def build(self, name: str, given: dict[str, Any]) -> py_trees.behaviour.Behaviour:
         """The behaviour; ValueError (from the constructor) when the values do not go
@@ -182,6 +201,18 @@ def dialogue_keys(reads: tuple[str, ...] = ()) -> tuple[Key, ...]:
 
 SAFETY_STATUS = Key("status", "/safety/status", "inout", "SafetyStatus",
                     "what the guard found, for the console")
+PLAN = Key("plan", "/grasp/plan", "in", "GraspPlan")
+ATTEMPTS = Key("attempts", "/grasp/attempts", "out", "list[GraspAttempt]",
+               "every attempt, for the run record")
+EXECUTION_DOC = "the attempt under way and what its steps measured"
+EXECUTION = Key("execution", "/grasp/execution", "inout", "GraspExecution", EXECUTION_DOC)
+EXECUTION_IN = Key("execution", "/grasp/execution", "in", "GraspExecution", EXECUTION_DOC)
+EXECUTION_OUT = Key("execution", "/grasp/execution", "out", "GraspExecution", EXECUTION_DOC)
+CANDIDATE = Key("candidate", "/grasp/candidate", "in", "Grasp", "the grasp being tried")
+CANDIDATE_OUT = Key("candidate", "/grasp/candidate", "out", "Grasp", "the grasp being tried")
+STAGE_DOC = "the attempt's stage, and why it failed"
+STAGE_IN = Key("stage", "/grasp/stage", "in", "StageReport", STAGE_DOC)
+STAGE_OUT = Key("stage", "/grasp/stage", "out", "StageReport", STAGE_DOC)
 PRESENTING = Key("presenting", "/safety/presenting", "in", "bool",
                  "the arm presents an object: slow, not stopped, near the person")
 
@@ -254,30 +285,66 @@ SPECS = (
              keys=(Key("target", "/task/target", "in", "DetectedObject"),
                    Key("objects", "/perception/objects", "in", "list[DetectedObject]"),
                    Key("plan", "/grasp/plan", "out", "GraspPlan"))),
-    NodeSpec("ExecuteGrasp", ExecuteGrasp, "Action",
-             "executes the plan's grasps in rank order until one holds, verified by weight",
-             params=(Param("force_n", "double", 40.0, "grasp force, N"),
-                     Param("max_attempts", "int", 3, "grasps to try"),
-                     Param("lift_m", "double", 0.10, "lift to weigh, m"),
-                     Param("move_speed_mps", "double", 0.4),
-                     Param("approach_speed_mps", "double", 0.1),
-                     Param("lift_speed_mps", "double", 0.15),
-                     Param("transit_height_m", "double", 0.30),
-                     Param("settle_s", "double", 0.5),
-                     Param("weigh_settle_s", "double", 0.3),
-                     Param("weigh_s", "double", 0.3),
-                     Param("state_timeout_s", "double", 12.0)),
-             keys=(Key("plan", "/grasp/plan", "in", "GraspPlan"),
-                   Key("target", "/task/target", "in", "DetectedObject"),
-                   Key("attempts", "/grasp/attempts", "out", "list[GraspAttempt]"),
-                   Key("needs_reperceive", "/grasp/needs_reperceive", "out", "bool"),
+    NodeSpec("CheckPlan", CheckPlan, "Action",
+             "starts executing the grasp plan: SUCCESS when it has grasps",
+             keys=(PLAN, Key("target", "/task/target", "in", "DetectedObject"), ATTEMPTS,
+                   Key("needs_reperceive", "/grasp/needs_reperceive", "out", "bool",
+                       "cleared: no fresh look asked for yet"),
+                   Key("active", "/grasp/active", "out", "Grasp", "cleared: nothing held"),
+                   EXECUTION_OUT, CANDIDATE_OUT, STAGE_OUT)),
+    NodeSpec("NextGrasp", NextGrasp, "Action",
+             "takes the plan's next grasp and opens the hand to its opening; FAILURE when the "
+             "plan has no more (or a device failed)",
+             keys=(PLAN, EXECUTION, CANDIDATE_OUT, STAGE_OUT, ATTEMPTS)),
+    NodeSpec("GripperStopped", GripperStopped, "Action",
+             "waits until the fingers stop moving", keys=(STAGE_OUT,)),
+    NodeSpec("SettleAndTare", SettleAndTare, "Action",
+             "lets the arm settle, then tares the wrist F/T sensor",
+             params=(Param("settle_s", "double", 0.5, "seconds to settle"),), keys=(STAGE_OUT,)),
+    NodeSpec("CloseGripper", CloseGripper, "Action",
+             "closes the hand on the grasp being tried; SUCCESS once the fingers stop",
+             params=(Param("force_n", "double", 40.0,
+                           "grasp force, N, for a grasp that sets none"),),
+             keys=(CANDIDATE, EXECUTION, STAGE_OUT)),
+    NodeSpec("CheckGrip", CheckGrip, "Condition",
+             "SUCCESS when the closed fingers grip something (neither nothing nor air)",
+             keys=(CANDIDATE, EXECUTION_IN, STAGE_OUT)),
+    NodeSpec("KeepGrip", KeepGrip, "Action",
+             "RUNNING while the fingers hold something, FAILURE once it slipped out",
+             keys=(STAGE_OUT,)),
+    NodeSpec("Weigh", Weigh, "Action",
+             "weighs the load with the wrist F/T sensor",
+             params=(Param("settle_s", "double", 0.3, "seconds for the load to settle"),
+                     Param("weigh_s", "double", 0.3, "seconds of samples to average")),
+             keys=(EXECUTION, STAGE_OUT)),
+    NodeSpec("CheckWeight", CheckWeight, "Condition",
+             "SUCCESS when the load weighs what the target may and the grip holds: the grasp "
+             "becomes the active one",
+             keys=(CANDIDATE, EXECUTION, STAGE_OUT, ATTEMPTS,
                    Key("active", "/grasp/active", "out", "Grasp", "the grasp that holds it"))),
+    NodeSpec("NoteFailure", NoteFailure, "Action",
+             "records the failed attempt and stops the arm; FAILURE when a device failed",
+             keys=(Key("stage", "/grasp/stage", "in", "StageReport",
+                       "the stage that failed, and why"), CANDIDATE, EXECUTION, ATTEMPTS)),
+    NodeSpec("NothingToPutDown", NothingToPutDown, "Condition",
+             "SUCCESS unless the hand still carries the object after a failed lift",
+             keys=(STAGE_IN, EXECUTION_IN)),
+    NodeSpec("OpenForGrasp", OpenForGrasp, "Action",
+             "opens the hand to the opening of the grasp being tried",
+             params=(Param("max_wait_s", "double", 2.0, "seconds to wait at most"),),
+             keys=(CANDIDATE,)),
+    NodeSpec("GiveUp", GiveUp, "Action",
+             "FAILURE after the attempts, asking for a fresh look (unless a device failed)",
+             keys=(EXECUTION_IN,
+                   Key("needs_reperceive", "/grasp/needs_reperceive", "out", "bool",
+                       "the plan's grasps failed: look again"))),
     NodeSpec("RelocateTarget", RelocateTarget, "Action",
              "after a fresh look, the target is the nearest detection of its kind and colour",
              keys=(Key("objects", "/perception/objects", "in", "list[DetectedObject]"),
                    Key("target", "/task/target", "inout", "DetectedObject"))),
     NodeSpec("MoveArm", MoveArm, "Action",
-             "moves the arm to a named target and watches the motion",
+             "moves the arm to a named target and watches the motion (no motion when the target "
+             "needs none)",
              params=(Param("target", "string", REQUIRED,
                            "; ".join(f"{k}: {doc}" for k, doc in TARGETS.items()),
                            choices=tuple(TARGETS)),
@@ -286,9 +353,14 @@ SPECS = (
                            arg="pose_key", value_type="np.ndarray[4x4]"),
                      Param("speed_mps", "double", None, "TCP speed (the arm's default if unset)"),
                      Param("tolerance_m", "double", 0.0,
-                           "how near the target a stopped motion counts as arrived")),
+                           "how near the target a stopped motion counts as arrived"),
+                     Param("height_m", "double", None, "rise, transit: the transit height, m"),
+                     Param("stage", "string", None,
+                           "the grasp attempt's stage this motion is: it reports the stage, "
+                           "and why it failed, on /grasp/stage")),
              extra_reads=lambda v: MoveArm.reads(v["target"], v["pose"])
-             if v["target"] in TARGETS else ()),
+             if v["target"] in TARGETS else (),
+             extra_writes=lambda v: MoveArm.writes(v["stage"])),
     NodeSpec("ComputeHandoverPose", ComputeHandoverPose, "Action",
              "where to present the object: in front of the person, outside the intimate zone",
              keys=(Key("pose", "/handover/pose", "out", "np.ndarray[4x4]"),)),

@@ -27,9 +27,9 @@ from app.console.replay import load_recording
 from app.console.screens.dialogs import ConfirmScreen, HelpScreen, PickScreen
 from app.console.screens.replay import ReplayScreen
 from app.console.session import Session
-from app.runner import board
 from app.console.widgets.panels import EventLog, Transcript
 from app.console.widgets.tree_view import BehaviourTreeView
+from app.runner import board
 from hardware.interfaces import MotionStatus
 from hardware.profile import load_profile
 
@@ -340,9 +340,12 @@ async def test_push_to_talk_feeds_what_the_microphone_heard(tmp_path):
         await pilot.press("f3")
         await wait_for(pilot, lambda: robot_asked("Shall I bring you the red cup"),
                        what="the confirmation question")
-        heard = [t for t in app.live.query_one(Transcript).items
-                 if getattr(t, "speaker", "") == "person"]
-        assert heard and heard[0].confidence == pytest.approx(0.62)
+        def heard():  # the transcript panel catches up at its next frame
+            return [t for t in app.live.query_one(Transcript).items
+                    if getattr(t, "speaker", "") == "person"]
+
+        await wait_for(pilot, heard, 10, "the person's turn in the transcript")
+        assert heard()[0].confidence == pytest.approx(0.62)
 
 
 # ---------------------------------------------------------------- replay

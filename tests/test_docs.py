@@ -14,10 +14,10 @@ import yaml
 from conftest import REPO
 
 import app.cli
+from app.bench import Result
 from app.record import read_record
 from app.scenario import load_scenario, parse_scenario
 from app.scripted import step_lines
-from app.bench import Result
 from hardware.config import ConfigError
 
 README = REPO / "README.md"

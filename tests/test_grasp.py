@@ -1,5 +1,6 @@
 """Grasp stage: the planners on synthetic clouds with known answers, the IK, and tick tests of
-the grasp behaviours on the MuJoCo backend."""
+the grasp's trees on the MuJoCo backend (plan, then the product file's ExecuteGrasp tree):
+which steps finished, with what status and feedback, and the attempts recorded."""
 
 from __future__ import annotations
 
@@ -25,9 +26,8 @@ from behaviors.grasp.behaviour import (
     PLAN_KEY,
     REPERCEIVE_KEY,
     TARGET_KEY,
-    ExecuteGrasp,
+    TOLERANCE_M,
     PlanGrasp,
-    grasp_subtree,
 )
 from behaviors.grasp.ik import IKSolver
 from behaviors.grasp.naive import pca_normals_all_pairs, plan_grasps_naive
@@ -36,6 +36,9 @@ from behaviors.perception.types import DetectedObject
 from behaviors.work import wait_for_background_work
 from hardware.interfaces import MotionStatus
 from hardware.mujoco.scene import ObjectPlacement
+from trees import PRODUCT_TREE
+from trees.document import expand, read
+from trees.grasp import create_execute_grasp_subtree, grasp_subtree
 
 CAMERA = np.array([1.05, 0.0, 0.80])  # where the table camera sits: one-sided clouds
 FINGERTIP_M = 0.009  # fingertips beyond the TCP along the approach
@@ -310,20 +313,50 @@ def perceived(hal):
     return perceive(hal.camera.capture()).objects
 
 
-def tick_until_done(hal, root, max_sim_s: float = 40.0, step_s: float = 0.05) -> list[str]:
-    """Tick, advance sim time between ticks; the distinct feedback of the last child."""
-    seen: list[str] = []
-    t0 = hal.now()
-    while hal.now() - t0 < max_sim_s:
-        root.tick_once()
+class Steps:
+    """The steps of a grasp tree as they finish: (sim time, name, status, feedback), leaves
+    only, as ``handover run`` prints them, and again when a finished step's feedback changes
+    (a step that ends as it did in the previous attempt, in the tick the attempt restarts)."""
+
+    def __init__(self, hal, root) -> None:
+        self.hal, self.root = hal, root
+        self.done: list[tuple[float, str, str, str]] = []
+        self._last: dict = {}
+
+    def tick(self) -> None:
+        self.root.tick_once()
         wait_for_background_work()  # as the runner does in lockstep
-        leaf = root.children[-1] if root.children else root
-        if leaf.feedback_message and (not seen or seen[-1] != leaf.feedback_message):
-            seen.append(leaf.feedback_message)
-        if root.status != Status.RUNNING:
-            break
-        hal.advance(step_s)
-    return seen
+        for b in self.root.iterate():
+            now = (b.status, b.feedback_message)
+            if not b.children and b.status in (Status.SUCCESS, Status.FAILURE) and \
+                    self._last.get(b.id) != now:
+                self.done.append((self.hal.now(), b.name, b.status.value, b.feedback_message))
+            self._last[b.id] = now
+
+    def run(self, max_sim_s: float = 40.0, step_s: float = 0.05) -> None:
+        """Tick, advancing sim time between ticks, until the root is done."""
+        t0 = self.hal.now()
+        while self.hal.now() - t0 < max_sim_s:
+            self.tick()
+            if self.root.status != Status.RUNNING:
+                return
+            self.hal.advance(step_s)
+
+    @property
+    def names(self) -> list[str]:
+        return [name for _, name, _, _ in self.done]
+
+    def said(self, name: str) -> list[tuple[str, str]]:
+        """(status, feedback) of each time the step ``name`` finished."""
+        return [(status, fb) for _, n, status, fb in self.done if n == name]
+
+    def __str__(self) -> str:
+        return "\n".join(f"{t:6.2f} {s:8} {n}: {f}" for t, n, s, f in self.done)
+
+
+GRASPED = ["Check the plan", "Next grasp", "Rise clear", "Above the pre-grasp", "Pre-grasp",
+           "Hand open", "Settle and tare", "Approach", "Close", "Check the grip",
+           "Lift to weigh", "Weigh", "Check the weight"]
 
 
 def test_plan_and_execute_lift_a_box(make_hal, board):
@@ -335,27 +368,37 @@ def test_plan_and_execute_lift_a_box(make_hal, board):
     root = grasp_subtree()
     py_trees.trees.setup(root, hal=hal)
     plan_b, exec_b = root.children
+    assert exec_b.name == "Execute grasp"
     start_z = hal.world.object_truth()[0]["position"][2]
+    steps = Steps(hal, root)
 
-    root.tick_once()
+    steps.tick()
     assert plan_b.status == Status.RUNNING and exec_b.status == Status.INVALID
     assert plan_b.feedback_message.startswith("planning")  # in the background: no wait
-    wait_for_background_work()
-    root.tick_once()
+    steps.tick()
     assert plan_b.status == Status.SUCCESS
     assert plan_b.feedback_message.startswith("green box: ") and "grasps" in plan_b.feedback_message
     assert exec_b.status == Status.RUNNING and root.status == Status.RUNNING
-    assert exec_b.feedback_message.startswith("attempt 1: moving")
+    # the execution went as far as it could in the same tick: up and over to the pre-grasp
+    assert steps.names == ["Plan grasp", "Check the plan", "Next grasp", "Rise clear"]
+    assert steps.said("Next grasp")[0][1].startswith("attempt 1: top grasp at")
+    assert steps.said("Rise clear") == [("SUCCESS", "not needed: clear of the objects at 0.49 m")]
+    running = {b.name: b.feedback_message for b in root.iterate() if b.status == Status.RUNNING}
+    assert "Above the pre-grasp" in running and "Transit within 12 s" in running
     plan = board.get(PLAN_KEY)
     assert isinstance(plan, GraspPlan) and plan.ok
     assert plan.best.width_m == pytest.approx(0.05, abs=0.006)  # across the narrow faces
 
-    feedback = tick_until_done(hal, root)
-    assert root.status == Status.SUCCESS, feedback
-    assert any("approaching" in f for f in feedback) and any("weighing" in f for f in feedback)
-    assert feedback[-1].startswith("holding the green box")
+    steps.run()
+    assert root.status == Status.SUCCESS, steps
+    assert steps.names == ["Plan grasp", *GRASPED], steps
+    assert all(status == "SUCCESS" for _, _, status, _ in steps.done), steps
+    assert steps.said("Settle and tare") == [("SUCCESS", "tared after 0.5 s")]
+    assert steps.said("Check the weight")[0][1].startswith("holding the green box: 50 mm, ")
+    assert steps.said("Check the weight")[0][1].endswith(" N (attempt 1)")
     attempts = board.get(ATTEMPTS_KEY)
     assert len(attempts) == 1 and attempts[0].outcome == "held" and attempts[0].reason == ""
+    assert attempts[0].stage == "weigh" and attempts[0].rank == 0
     assert attempts[0].weight_n == pytest.approx(BOX_MASS_KG * 9.81, rel=0.1)
     assert board.get(ACTIVE_KEY) is plan.best and board.get(REPERCEIVE_KEY) is False
     hal.advance(2.0)  # held 2 s
@@ -377,12 +420,15 @@ def test_an_empty_plan_fails_with_its_reason(make_hal, board):
     assert "no grasp: too wide" in plan_b.feedback_message
     assert exec_b.status == Status.INVALID  # never started
     assert not board.get(PLAN_KEY).ok
-    # the executor on its own, handed the empty plan, refuses at once and moves nothing
-    execute = ExecuteGrasp()
-    execute.setup(hal=hal)
-    execute.tick_once()
+    # the execution on its own, handed the empty plan, refuses at once and moves nothing
+    execute = create_execute_grasp_subtree()
+    py_trees.trees.setup(execute, hal=hal)
+    steps = Steps(hal, execute)
+    steps.tick()
     assert execute.status == Status.FAILURE
-    assert execute.feedback_message.startswith("nothing to execute: no grasp: too wide")
+    assert steps.done == [(hal.now(), "Check the plan", "FAILURE",
+                           "nothing to execute: " + board.get(PLAN_KEY).summary())]
+    assert steps.done[0][3].startswith("nothing to execute: no grasp: too wide")
     hal.advance(0.5)
     assert np.allclose(hal.arm.ee_pose(), home, atol=1e-3)
     assert board.get(ATTEMPTS_KEY) == []
@@ -403,13 +449,18 @@ def test_an_unreachable_object_fails_planning(make_hal, board):
     assert hal.arm.motion_progress().status == MotionStatus.IDLE
 
 
-def test_a_failed_grasp_leads_to_the_next_one(make_hal, board):
-    hal = make_hal("mujoco", objects=[BOX])
+def planned(hal, board, placement: ObjectPlacement):
+    """The scene's one object perceived, on the board as the target, and its plan."""
     objects = perceived(hal)
     board.set(TARGET_KEY, objects[0])
     board.set(OBJECTS_KEY, objects)
     tick_planned(PlanGrasp())
-    plan = board.get(PLAN_KEY)
+    return board.get(PLAN_KEY)
+
+
+def test_a_failed_verify_is_recorded_and_the_next_grasp_tried(make_hal, board):
+    hal = make_hal("mujoco", objects=[BOX])
+    plan = planned(hal, board, BOX)
     good = plan.best
     # a deliberately bad first grasp: the same one 6 cm off the box, closing on air
     off = good.pose[:3, 0] * 0.06
@@ -418,42 +469,112 @@ def test_a_failed_grasp_leads_to_the_next_one(make_hal, board):
     bad_pre[:3, 3] += off
     bad = dataclasses.replace(good, pose=bad_pose, pregrasp=bad_pre)
     board.set(PLAN_KEY, dataclasses.replace(plan, grasps=(bad, good)))
-    execute = ExecuteGrasp(max_attempts=3)
-    execute.setup(hal=hal)
-    root = py_trees.composites.Sequence("grasp", memory=True, children=[execute])
-    feedback = tick_until_done(hal, root)
-    assert execute.status == Status.SUCCESS, feedback
-    assert "attempt 1: the fingers closed on nothing (width 0 mm); opening" in feedback
-    assert any(f.startswith("attempt 2 after: the fingers closed on nothing") for f in feedback)
+    execute = create_execute_grasp_subtree()
+    py_trees.trees.setup(execute, hal=hal)
+    steps = Steps(hal, execute)
+    steps.run()
+    assert execute.status == Status.SUCCESS, steps
+    empty = "the fingers closed on nothing (width 0 mm)"
+    assert steps.said("Check the grip") == [("FAILURE", empty), ("SUCCESS", "holding at 50 mm")]
+    assert steps.said("Note the failure") == [("SUCCESS", f"attempt 1 failed: {empty}")]
+    # closed on nothing at the box: nothing to put down, open, back off, then the next grasp
+    first, second = steps.names.index("Check the grip"), steps.names.index("Next grasp", 2)
+    assert steps.names[first:second] == ["Check the grip", "Note the failure",
+                                         "Nothing to put down?", "Open", "Back off"], steps
+    assert steps.said("Nothing to put down?") == [("SUCCESS", "nothing lifted")]
+    assert steps.said("Next grasp")[1][1].startswith("attempt 2: top grasp")
+    assert steps.done[-1][1:3] == ("Check the weight", "SUCCESS")
+    assert steps.done[-1][3].startswith("holding the green box") and \
+        steps.done[-1][3].endswith("(attempt 2)")
     attempts = board.get(ATTEMPTS_KEY)
     assert [a.outcome for a in attempts] == ["failed", "held"]
-    assert attempts[0].stage == "close" and attempts[0].rank == 0 and attempts[1].rank == 1
+    assert attempts[0].reason == empty and attempts[0].stage == "close"
+    assert attempts[0].width_m < 0.002 and attempts[0].weight_n is None
+    assert [a.rank for a in attempts] == [0, 1] and [a.number for a in attempts] == [1, 2]
+    assert attempts[0].ended_s <= attempts[1].started_s
     assert hal.world.object_truth()[0]["position"][2] > 0.1
 
 
 def test_a_grip_that_slips_is_retried_and_gives_up_after_n_failures(make_hal, board):
-    hal = make_hal("mujoco", objects=[ObjectPlacement("bottle", "blue", 0.55, 0.05, 0.3)])
-    objects = perceived(hal)
-    board.set(TARGET_KEY, objects[0])
-    board.set(OBJECTS_KEY, objects)
-    tick_planned(PlanGrasp())
-    plan = board.get(PLAN_KEY)
+    bottle = ObjectPlacement("bottle", "blue", 0.55, 0.05, 0.3)
+    hal = make_hal("mujoco", objects=[bottle])
+    plan = planned(hal, board, bottle)
     weak = tuple(dataclasses.replace(g, force_n=1.0) for g in plan.grasps[:2])
     board.set(PLAN_KEY, dataclasses.replace(plan, grasps=weak))
-    execute = ExecuteGrasp(max_attempts=2)
-    execute.setup(hal=hal)
-    root = py_trees.composites.Sequence("grasp", memory=True, children=[execute])
-    feedback = tick_until_done(hal, root)
+    execute = create_execute_grasp_subtree(max_attempts=2)
+    py_trees.trees.setup(execute, hal=hal)
+    steps = Steps(hal, execute)
+    steps.run()
     assert execute.status == Status.FAILURE
-    assert feedback[-1].startswith("gave up after 2 failed attempts")
-    assert board.get(REPERCEIVE_KEY) is True
     attempts = board.get(ATTEMPTS_KEY)
     assert len(attempts) == 2 and all(a.outcome == "failed" for a in attempts)
     assert all(a.stage in ("lift", "weigh") for a in attempts)
     assert all("slip" in a.reason or "sliding" in a.reason or "feels" in a.reason
                for a in attempts)
+    assert steps.done[-1] == (steps.done[-1][0], "Give up", "FAILURE",
+                              "gave up after 2 failed attempts (out of attempts); last: "
+                              + attempts[-1].reason)
+    assert board.get(REPERCEIVE_KEY) is True
+    assert [f for s, f in steps.said("Note the failure")] == [
+        f"attempt {i + 1} failed: {a.reason}" for i, a in enumerate(attempts)]
     assert hal.world.object_truth()[0]["position"][2] < 0.02  # back on the table
     assert not hal.gripper.is_grasped()
+
+
+def test_the_plan_running_out_gives_up_before_the_attempts(make_hal, board):
+    hal = make_hal("mujoco", objects=[BOX])
+    plan = planned(hal, board, BOX)
+    far = plan.best.pregrasp.copy()
+    far[:3, 3] = (0.0, 0.95, 0.1)  # out of the arm's reach: the transit fails
+    board.set(PLAN_KEY, dataclasses.replace(plan, grasps=(dataclasses.replace(
+        plan.best, pregrasp=far),)))
+    execute = create_execute_grasp_subtree()
+    py_trees.trees.setup(execute, hal=hal)
+    steps = Steps(hal, execute)
+    steps.run()
+    assert execute.status == Status.FAILURE
+    (attempt,) = board.get(ATTEMPTS_KEY)
+    assert attempt.stage == "transit" and attempt.reason.startswith("transit: ")
+    # failed on the way, away from the object: nothing to clear away; then the plan has no
+    # more grasps
+    assert steps.names[-4:] == ["Above the pre-grasp", "Note the failure", "Next grasp",
+                                "Give up"], steps
+    assert steps.said("Next grasp")[-1] == ("FAILURE", "the plan has no more grasps")
+    assert steps.done[-1][3] == ("gave up after 1 failed attempts (out of planned grasps); "
+                                 f"last: {attempt.reason}")
+
+
+def test_a_stage_times_out_in_sim_time(make_hal, board, monkeypatch):
+    """A paused arm (speed limit 0, as the safety layer sets it) never reaches the transit:
+    the stage's Timeout fires after state_timeout_s of sim time, however little wall time
+    passed (time.monotonic stands still here), and the attempt fails with that reason."""
+    import trees.document
+
+    hal = make_hal("mujoco", objects=[BOX])
+    planned(hal, board, BOX)
+    execute = create_execute_grasp_subtree(max_attempts=1, state_timeout_s=2.0)
+    py_trees.trees.setup(execute, hal=hal)
+    monkeypatch.setattr(trees.document.time, "monotonic", lambda: 0.0)
+    hal.arm.set_speed_limit(0.0)
+    steps = Steps(hal, execute)
+    steps.tick()
+    t0 = hal.now()
+    while hal.now() - t0 < 1.95:
+        hal.advance(0.05)
+        steps.tick()
+        assert execute.status == Status.RUNNING
+    while execute.status == Status.RUNNING and hal.now() - t0 < 3.0:
+        hal.advance(0.05)
+        steps.tick()
+    assert execute.status == Status.FAILURE
+    assert hal.now() - t0 == pytest.approx(2.05, abs=0.03)  # the first tick past 2 s
+    (attempt,) = board.get(ATTEMPTS_KEY)
+    assert (attempt.outcome, attempt.stage, attempt.reason) == (
+        "failed", "transit", "timed out after 2 s")
+    assert attempt.ended_s - attempt.started_s == pytest.approx(2.05, abs=0.03)
+    assert steps.done[-1][1:] == ("Give up", "FAILURE", (
+        "gave up after 1 failed attempts (out of attempts); last: timed out after 2 s"))
+    assert hal.arm.motion_progress().status == MotionStatus.STOPPED  # the timeout stopped it
 
 
 def test_cancelling_stops_the_arm_and_records_the_attempt(make_hal, board):
@@ -472,4 +593,25 @@ def test_cancelling_stops_the_arm_and_records_the_attempt(make_hal, board):
     root.stop(Status.INVALID)
     assert hal.arm.motion_progress().status == MotionStatus.STOPPED
     attempts = board.get(ATTEMPTS_KEY)
-    assert [a.outcome for a in attempts] == ["interrupted"]
+    assert [(a.outcome, a.reason, a.stage) for a in attempts] == [
+        ("interrupted", "cancelled", "transit")]
+    root.stop(Status.INVALID)  # once only
+    assert len(board.get(ATTEMPTS_KEY)) == 1
+
+
+def test_the_execute_grasp_tree_is_in_the_product_file_twice():
+    """Both rounds of the Grasp tree run the file's ExecuteGrasp tree, renamed; its motions'
+    tolerances are the stages' (TOLERANCE_M)."""
+    doc = read(PRODUCT_TREE)
+    grasp = doc.trees["Grasp"]
+    uses = [(n.subtree, n.name) for n, _ in grasp.walk() if n.tag == "SubTree"]
+    assert uses == [("ExecuteGrasp", "Execute grasp"), ("ExecuteGrasp", "Execute grasp again")]
+    moves = {n.ports.get("stage", n.label): n.ports["tolerance_m"]
+             for n, _ in expand(doc, "ExecuteGrasp").walk() if n.tag == "MoveArm"}
+    named = {"Lower": "lower", "Back off": "backoff"}
+    assert {named.get(k, k): v for k, v in moves.items()} == TOLERANCE_M
+    built = create_execute_grasp_subtree(max_attempts=5, state_timeout_s=3.0)
+    retry = next(b for b in built.iterate() if isinstance(b, py_trees.decorators.Retry))
+    assert retry.num_failures == 5
+    assert {b.duration for b in built.iterate()
+            if isinstance(b, py_trees.decorators.Timeout)} == {3.0}

@@ -16,11 +16,11 @@ import pytest
 import yaml
 
 from app.console.session import Session
-from language.parse import parse
 from hardware.audio import make_speech_input
 from hardware.audio.inputs import MicrophoneSpeechInput
 from hardware.interfaces import ConnectionFailed
 from hardware.profile import PROFILES_DIR, load_profile
+from language.parse import parse
 
 SINK = "handover_test"
 REQUEST = "could you bring me the red cup"

@@ -272,8 +272,8 @@ def test_a_device_fault_mid_task_never_escapes_tick(harness):
                 seen.setdefault(b.name, []).append((b.status, b.feedback))
         assert h.status("Emergency stop clear") == "SUCCESS"
     assert h.runner.done and h.snap.root_status == "FAILURE"
-    assert h.ended("Execute grasp") == "FAILURE"
-    assert "gripper" in h.last["Execute grasp"][1]
+    assert h.ended("Execute grasp") == "FAILURE" and h.ended("Execute grasp again") == "FAILURE"
+    assert h.last["Give up"] == ("FAILURE", "gripper fault: no answer for 0.50 s")
     assert h.ended("Holding something?") == "FAILURE"
     assert h.last["Holding something?"][1] == "gripper fault: no answer for 0.50 s"
     assert h.ended("Hands empty") == "SUCCESS" and h.ended("Home") == "SUCCESS"

@@ -21,7 +21,7 @@ from behaviors.registry import REGISTRY, REQUIRED, SPECS, TYPES
 from hardware.profile import load_profile
 from trees import PRODUCT_TREE, TreeFileError, TreeRefused, load_tree
 from trees.check import check
-from trees.document import build, expand, parse, read, to_xml
+from trees.document import SimTimeout, build, expand, parse, read, to_xml
 from trees.render import show
 
 PRODUCT = PRODUCT_TREE.read_text()
@@ -60,6 +60,14 @@ def test_the_product_tree_is_clean_and_runs_the_guard_first():
     assert [c.name for c in guard.children] == [
         "Emergency stop clear", "Contact force within limit", "Speed and separation"]
     assert isinstance(body, py_trees.composites.Selector) and body.memory is True
+
+
+def test_the_product_file_passes_tree_check(capsys):
+    """``handover tree check trees/handover.xml``: exit 0, the ExecuteGrasp subtree with it
+    (every key its steps read is written before, access as declared)."""
+    assert cli(capsys, "tree", "check", str(PRODUCT_TREE)) == (0, f"{PRODUCT_TREE}: ok\n", "")
+    names = [n.label for n, _ in expand(read(PRODUCT_TREE)).walk()]
+    assert names.count("Check the plan") == 2 and "Execute grasp again" in names
 
 
 def test_named_targets_and_texts_are_data():
@@ -171,7 +179,8 @@ def test_checking_leaves_no_blackboard_clients_behind():
      "unknown node ID 'OpenHand'; known: Sequence, ReactiveSequence, "),
     (PRODUCT.replace('dz="0.005"', 'dz="low"'), "port dz: expected a number, got 'low'"),
     (PRODUCT.replace('target="home"', 'target="garage"', 1),
-     "port target: expected one of above_grasp, stored, home, got 'garage'"),
+     ("port target: expected one of above_grasp, stored, home, rise, transit, pregrasp, grasp, "
+      "backoff, got 'garage'")),
     (PRODUCT.replace('<HandOver name="Hand over" />', '<HandOver name="Hand over" colour="red" />'),
      "port colour: unknown port; HandOver's ports: take_timeout_s, result, outcome, presenting"),
     (PRODUCT.replace('<PlanGrasp name="Plan grasp" />',
@@ -283,7 +292,67 @@ def test_bt_cpp_decorators_and_parallel_map_onto_py_trees():
     assert isinstance(timeout, py_trees.decorators.Timeout) and timeout.duration == 1.5
     assert isinstance(timeout.decorated, py_trees.decorators.Inverter)
     assert isinstance(force, py_trees.decorators.FailureIsSuccess)
+    assert isinstance(timeout, SimTimeout)
     assert to_xml(parse(to_xml(doc))) == to_xml(doc)
+
+
+class Told(py_trees.behaviour.Behaviour):
+    """Runs until stopped; remembers being told of a timeout."""
+
+    def __init__(self, name: str) -> None:
+        super().__init__(name)
+        self.told: list[float] = []
+
+    def update(self):
+        return py_trees.common.Status.RUNNING
+
+    def on_timeout(self, after_s: float) -> None:
+        self.told.append(after_s)
+
+
+def test_timeout_runs_on_the_hal_clock(monkeypatch):
+    """``<Timeout msec>`` fires when the HAL's clock (sim time) passes the limit, never on wall
+    time, and tells the running behaviour why it is stopped; without a HAL, wall time. The
+    retry counts its attempts in words."""
+    import trees.document
+
+    class Hal:
+        t = 100.0
+
+        def now(self) -> float:
+            return self.t
+
+    hal, wall = Hal(), [0.0]
+    monkeypatch.setattr(trees.document.time, "monotonic", lambda: wall[0])
+    leaf = Told("Work")
+    timeout = SimTimeout("Work within 1.5 s", leaf, 1.5)
+    py_trees.trees.setup(timeout, hal=hal)
+    Status = py_trees.common.Status
+    timeout.tick_once()
+    wall[0] = 1e6  # an age of wall time: nothing happens
+    hal.t = 101.4
+    timeout.tick_once()
+    assert timeout.status == Status.RUNNING and leaf.told == []
+    assert timeout.feedback_message == "0.1 s left"
+    hal.t = 101.6
+    timeout.tick_once()
+    assert timeout.status == Status.FAILURE and leaf.status == Status.INVALID
+    assert leaf.told == [pytest.approx(1.6)] and timeout.feedback_message == "timed out after 2 s"
+    retry = build(expand(parse("""<root BTCPP_format="4"><BehaviorTree ID="T">
+      <RetryUntilSuccessful name="Twice" num_attempts="2"><AlwaysFailure name="F"/>
+      </RetryUntilSuccessful></BehaviorTree></root>""")))
+    retry.tick_once()
+    assert (retry.status, retry.feedback_message) == (Status.RUNNING,
+                                                      "attempt 1 of 2 failed: trying again")
+    retry.tick_once()
+    assert (retry.status, retry.feedback_message) == (Status.FAILURE, "all 2 attempts failed")
+    bare = SimTimeout("No HAL", Told("Work"), 1.5)
+    py_trees.trees.setup(bare)
+    wall[0] = 0.0
+    bare.tick_once()
+    wall[0] = 2.0
+    bare.tick_once()
+    assert bare.status == Status.FAILURE
 
 
 # ---------------------------------------------------------------- an exported tree runs the same

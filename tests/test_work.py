@@ -98,6 +98,8 @@ def dead_hal():
     return HAL(load_profile("sim"), **{n: DeadDevice(n) for n in names})
 
 
+# on an empty blackboard: nothing pressed; no attempt under way, so nothing to put down
+SUCCEED_WITHOUT_A_DEVICE = {"EmergencyStop", "NothingToPutDown"}
 CALL_A_DEVICE_FIRST = {"ContactForceLimit", "SpeedAndSeparation", "Perceive", "Listen", "Say",
                        "MoveArm", "ComputeHandoverPose", "HandOver", "OpenGripper",
                        "HoldingSomething"}
@@ -122,8 +124,8 @@ def test_no_behaviour_of_the_registry_lets_a_dead_device_escape_tick():
         while behaviour.status == Status.RUNNING and time.monotonic() < deadline:
             time.sleep(0.01)
             behaviour.tick_once()
-        if spec.id == "EmergencyStop":
-            assert behaviour.status == Status.SUCCESS  # nothing pressed: no device asked
+        if spec.id in SUCCEED_WITHOUT_A_DEVICE:
+            assert behaviour.status == Status.SUCCESS, spec.id
             continue
         assert behaviour.status == Status.FAILURE, spec.id
         if spec.id in CALL_A_DEVICE_FIRST:

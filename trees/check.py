@@ -114,7 +114,7 @@ def _keys(tree: Node) -> list[Finding]:
             if key not in written:
                 out.append(Finding("keys", path, f"{node.tag} reads {key}, which nothing "
                                    "writes before it in tick order"))
-        written.update(spec.writes())
+        written.update(spec.writes(node.ports))
     return out
 
 
@@ -125,7 +125,7 @@ def _access(tree: Node, root: py_trees.behaviour.Behaviour) -> list[Finding]:
         path = (*path, node.label)
         spec = REGISTRY.get(node.tag)
         if spec is not None:
-            reads, writes = spec.reads(node.ports), spec.writes()
+            reads, writes = spec.reads(node.ports), spec.writes(node.ports)
             clients = _clients(b)
             readable = {k for c in clients for k in c.read | c.write | c.exclusive}
             writable = {k for c in clients for k in c.write | c.exclusive}

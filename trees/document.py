@@ -11,11 +11,13 @@ means one py_trees form:
   ``ReactiveFallback``: ``memory=False`` (every tick starts again from the first child).
 - ``Parallel success_count="-1"`` (all) or ``"1"`` with ``failure_count="1"``: py_trees
   ``Parallel`` with ``SuccessOnAll`` / ``SuccessOnOne``.
-- Decorators: ``RetryUntilSuccessful num_attempts`` (``Retry``), ``Timeout msec``,
-  ``Inverter``, ``ForceSuccess`` (``FailureIsSuccess``), ``ForceFailure``
-  (``SuccessIsFailure``), ``KeepRunningUntilFailure`` (``SuccessIsRunning``), ``Repeat
-  num_cycles``. Leaves: ``AlwaysSuccess``, ``AlwaysFailure`` and the registry's behaviours, by
-  ID, ports as attributes.
+- Decorators: ``RetryUntilSuccessful num_attempts`` (py_trees' ``Retry``, its feedback in
+  words), ``Timeout msec`` (``SimTimeout``: py_trees' ``Timeout`` on the HAL's clock, so that
+  it fires at the same sim time in every lockstep run), ``Inverter``, ``ForceSuccess``
+  (``FailureIsSuccess``), ``ForceFailure`` (``SuccessIsFailure``),
+  ``KeepRunningUntilFailure`` (``SuccessIsRunning``), ``Repeat num_cycles``. Leaves:
+  ``AlwaysSuccess``, ``AlwaysFailure`` and the registry's behaviours, by ID, ports as
+  attributes.
 - ``<SubTree ID="..." name="..."/>``: the named tree in place (renamed if ``name`` is given).
   py_trees has one blackboard, so subtrees share it: ``_autoremap="true"``, no port remapping.
 
@@ -26,6 +28,7 @@ are both read; the compact one is written.
 from __future__ import annotations
 
 import dataclasses
+import time
 import xml.etree.ElementTree as ET
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
@@ -70,6 +73,64 @@ class Document:
 
 # ---------------------------------------------------------------- BT.CPP's own nodes
 
+
+class SimTimeout(py_trees.decorators.Timeout):
+    """py_trees' ``Timeout`` on the HAL's clock (``setup(hal=...)``: ``hal.now()``, sim time
+    with a simulated world), so that a lockstep run times out at the same tick whatever the
+    CPU; ``time.monotonic`` without a HAL. Before it stops its child it tells each behaviour
+    running under it that has an ``on_timeout(after_s)`` method (a step that reports why it
+    ended, such as a grasp stage); its feedback says after how long it fired."""
+
+    def __init__(self, name: str, child: py_trees.behaviour.Behaviour,
+                 duration: float = 5.0) -> None:
+        super().__init__(name, child, duration)
+        self.clock: Callable[[], float] = time.monotonic
+        self.started = 0.0
+
+    def setup(self, **kwargs: Any) -> None:
+        hal = kwargs.get("hal")
+        self.clock = hal.now if hal is not None else time.monotonic
+
+    def initialise(self) -> None:
+        self.started = self.clock()
+        self.finish_time = self.started + self.duration
+        self.feedback_message = ""
+
+    def update(self) -> py_trees.common.Status:
+        now = self.clock()
+        running = self.decorated.status == py_trees.common.Status.RUNNING
+        if running and now > self.finish_time:
+            after = now - self.started
+            for b in self.decorated.iterate():
+                if b.status == py_trees.common.Status.RUNNING and hasattr(b, "on_timeout"):
+                    b.on_timeout(after)
+            self.feedback_message = f"timed out after {after:.0f} s"
+            self.decorated.stop(py_trees.common.Status.INVALID)
+            return py_trees.common.Status.FAILURE
+        # quiet once its child ended: a folded parent in the console shows the child's word
+        self.feedback_message = f"{self.finish_time - now:.1f} s left" if running else ""
+        return self.decorated.status
+
+
+class RetryUntilSuccessful(py_trees.decorators.Retry):
+    """py_trees' ``Retry`` (BT.CPP's ``RetryUntilSuccessful``) whose feedback counts the
+    attempts in words, and is empty once its child succeeded (so that a folded parent in the
+    console shows the child's word)."""
+
+    def update(self) -> py_trees.common.Status:
+        status = super().update()
+        n, failed = self.num_failures, self.failures
+        if status == py_trees.common.Status.SUCCESS:
+            self.feedback_message = ""
+        elif status == py_trees.common.Status.FAILURE:
+            self.feedback_message = f"all {n} attempts failed"
+        elif self.decorated.status == py_trees.common.Status.FAILURE:
+            self.feedback_message = f"attempt {failed} of {n} failed: trying again"
+        else:
+            self.feedback_message = f"attempt {failed + 1} of {n}"
+        return status
+
+
 COMPOSITES = {  # tag: (py_trees class, memory)
     "Sequence": (py_trees.composites.Sequence, True),
     "ReactiveSequence": (py_trees.composites.Sequence, False),
@@ -81,9 +142,9 @@ PARALLEL = (Param("success_count", "int", -1, "children that must succeed (-1: a
 Make = Callable[[str, py_trees.behaviour.Behaviour, dict], py_trees.behaviour.Behaviour]
 DECORATORS: dict[str, tuple[tuple[Param, ...], Make]] = {
     "RetryUntilSuccessful": ((Param("num_attempts", "int", REQUIRED),),
-                             lambda n, c, p: py_trees.decorators.Retry(n, c, p["num_attempts"])),
+                             lambda n, c, p: RetryUntilSuccessful(n, c, p["num_attempts"])),
     "Timeout": ((Param("msec", "int", REQUIRED),),
-                lambda n, c, p: py_trees.decorators.Timeout(n, c, p["msec"] / 1000.0)),
+                lambda n, c, p: SimTimeout(n, c, p["msec"] / 1000.0)),
     "Repeat": ((Param("num_cycles", "int", REQUIRED),),
                lambda n, c, p: py_trees.decorators.Repeat(n, c, p["num_cycles"])),
     "Inverter": ((), lambda n, c, p: py_trees.decorators.Inverter(n, c)),

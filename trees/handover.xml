@@ -44,15 +44,80 @@
     <Fallback name="Grasp">
       <Sequence name="Plan and grasp">
         <PlanGrasp name="Plan grasp" />
-        <ExecuteGrasp name="Execute grasp" />
+        <SubTree ID="ExecuteGrasp" name="Execute grasp" _autoremap="true" />
       </Sequence>
       <Sequence name="Re-perceive and grasp">
         <Perceive name="Look again" />
         <RelocateTarget name="Find the target again" />
         <PlanGrasp name="Re-plan grasp" />
-        <ExecuteGrasp name="Execute grasp again" />
+        <SubTree ID="ExecuteGrasp" name="Execute grasp again" _autoremap="true" />
       </Sequence>
     </Fallback>
+  </BehaviorTree>
+  <BehaviorTree ID="ExecuteGrasp">
+    <Sequence name="Execute grasp">
+      <CheckPlan name="Check the plan" />
+      <Fallback name="Grasp or give up">
+        <RetryUntilSuccessful name="Up to 3 attempts" num_attempts="3">
+          <Sequence name="Attempt">
+            <NextGrasp name="Next grasp" />
+            <Fallback name="To the pre-grasp or fail">
+              <Sequence name="To the pre-grasp">
+                <Timeout name="Rise within 12 s" msec="12000">
+                  <MoveArm name="Rise clear" target="rise" speed_mps="0.4" tolerance_m="0.03" height_m="0.3" stage="rise" />
+                </Timeout>
+                <Timeout name="Transit within 12 s" msec="12000">
+                  <MoveArm name="Above the pre-grasp" target="transit" speed_mps="0.4" tolerance_m="0.03" height_m="0.3" stage="transit" />
+                </Timeout>
+                <Timeout name="Pre-grasp within 12 s" msec="12000">
+                  <MoveArm name="Pre-grasp" target="pregrasp" speed_mps="0.4" tolerance_m="0.01" stage="pregrasp" />
+                </Timeout>
+                <Timeout name="Hand open within 12 s" msec="12000">
+                  <GripperStopped name="Hand open" />
+                </Timeout>
+              </Sequence>
+              <ForceFailure name="Failed on the way">
+                <NoteFailure name="Note the failure" />
+              </ForceFailure>
+            </Fallback>
+            <Fallback name="Grasp or clear away">
+              <Sequence name="Grasp and verify">
+                <SettleAndTare name="Settle and tare" settle_s="0.5" />
+                <Timeout name="Approach within 12 s" msec="12000">
+                  <MoveArm name="Approach" target="grasp" speed_mps="0.1" tolerance_m="0.006" stage="approach" />
+                </Timeout>
+                <CloseGripper name="Close" force_n="40" />
+                <CheckGrip name="Check the grip" />
+                <Timeout name="Lift within 12 s" msec="12000">
+                  <Parallel name="Lift, keeping the grip" success_count="1" failure_count="1">
+                    <KeepGrip name="Keep the grip" />
+                    <MoveArm name="Lift to weigh" target="grasp" dz="0.1" speed_mps="0.15" tolerance_m="0.02" stage="lift" />
+                  </Parallel>
+                </Timeout>
+                <Weigh name="Weigh" settle_s="0.3" weigh_s="0.3" />
+                <CheckWeight name="Check the weight" />
+              </Sequence>
+              <ForceFailure name="Failed at the object">
+                <Sequence name="Clear away">
+                  <NoteFailure name="Note the failure" />
+                  <Fallback name="Put down if carrying">
+                    <NothingToPutDown name="Nothing to put down?" />
+                    <Timeout name="Lower within 12 s" msec="12000">
+                      <MoveArm name="Lower" target="grasp" speed_mps="0.1" tolerance_m="1" />
+                    </Timeout>
+                  </Fallback>
+                  <OpenForGrasp name="Open" max_wait_s="2" />
+                  <Timeout name="Back off within 12 s" msec="12000">
+                    <MoveArm name="Back off" target="backoff" speed_mps="0.4" tolerance_m="1" />
+                  </Timeout>
+                </Sequence>
+              </ForceFailure>
+            </Fallback>
+          </Sequence>
+        </RetryUntilSuccessful>
+        <GiveUp name="Give up" />
+      </Fallback>
+    </Sequence>
   </BehaviorTree>
   <BehaviorTree ID="PutBack">
     <Sequence name="Put back">
@@ -212,25 +277,112 @@
         <Metadata description="plans grasps of the target among the other objects" />
       </MetadataFields>
     </Action>
-    <Action ID="ExecuteGrasp">
-      <input_port name="force_n" type="double" default="40">grasp force, N</input_port>
-      <input_port name="max_attempts" type="int" default="3">grasps to try</input_port>
-      <input_port name="lift_m" type="double" default="0.1">lift to weigh, m</input_port>
-      <input_port name="move_speed_mps" type="double" default="0.4" />
-      <input_port name="approach_speed_mps" type="double" default="0.1" />
-      <input_port name="lift_speed_mps" type="double" default="0.15" />
-      <input_port name="transit_height_m" type="double" default="0.3" />
-      <input_port name="settle_s" type="double" default="0.5" />
-      <input_port name="weigh_settle_s" type="double" default="0.3" />
-      <input_port name="weigh_s" type="double" default="0.3" />
-      <input_port name="state_timeout_s" type="double" default="12" />
+    <Action ID="CheckPlan">
       <input_port name="plan" type="GraspPlan" default="{/grasp/plan}" />
       <input_port name="target" type="DetectedObject" default="{/task/target}" />
-      <output_port name="attempts" type="list[GraspAttempt]" default="{/grasp/attempts}" />
-      <output_port name="needs_reperceive" type="bool" default="{/grasp/needs_reperceive}" />
+      <output_port name="attempts" type="list[GraspAttempt]" default="{/grasp/attempts}">every attempt, for the run record</output_port>
+      <output_port name="needs_reperceive" type="bool" default="{/grasp/needs_reperceive}">cleared: no fresh look asked for yet</output_port>
+      <output_port name="active" type="Grasp" default="{/grasp/active}">cleared: nothing held</output_port>
+      <output_port name="execution" type="GraspExecution" default="{/grasp/execution}">the attempt under way and what its steps measured</output_port>
+      <output_port name="candidate" type="Grasp" default="{/grasp/candidate}">the grasp being tried</output_port>
+      <output_port name="stage" type="StageReport" default="{/grasp/stage}">the attempt's stage, and why it failed</output_port>
+      <MetadataFields>
+        <Metadata description="starts executing the grasp plan: SUCCESS when it has grasps" />
+      </MetadataFields>
+    </Action>
+    <Action ID="NextGrasp">
+      <input_port name="plan" type="GraspPlan" default="{/grasp/plan}" />
+      <inout_port name="execution" type="GraspExecution" default="{/grasp/execution}">the attempt under way and what its steps measured</inout_port>
+      <output_port name="candidate" type="Grasp" default="{/grasp/candidate}">the grasp being tried</output_port>
+      <output_port name="stage" type="StageReport" default="{/grasp/stage}">the attempt's stage, and why it failed</output_port>
+      <output_port name="attempts" type="list[GraspAttempt]" default="{/grasp/attempts}">every attempt, for the run record</output_port>
+      <MetadataFields>
+        <Metadata description="takes the plan's next grasp and opens the hand to its opening; FAILURE when the plan has no more (or a device failed)" />
+      </MetadataFields>
+    </Action>
+    <Action ID="GripperStopped">
+      <output_port name="stage" type="StageReport" default="{/grasp/stage}">the attempt's stage, and why it failed</output_port>
+      <MetadataFields>
+        <Metadata description="waits until the fingers stop moving" />
+      </MetadataFields>
+    </Action>
+    <Action ID="SettleAndTare">
+      <input_port name="settle_s" type="double" default="0.5">seconds to settle</input_port>
+      <output_port name="stage" type="StageReport" default="{/grasp/stage}">the attempt's stage, and why it failed</output_port>
+      <MetadataFields>
+        <Metadata description="lets the arm settle, then tares the wrist F/T sensor" />
+      </MetadataFields>
+    </Action>
+    <Action ID="CloseGripper">
+      <input_port name="force_n" type="double" default="40">grasp force, N, for a grasp that sets none</input_port>
+      <input_port name="candidate" type="Grasp" default="{/grasp/candidate}">the grasp being tried</input_port>
+      <inout_port name="execution" type="GraspExecution" default="{/grasp/execution}">the attempt under way and what its steps measured</inout_port>
+      <output_port name="stage" type="StageReport" default="{/grasp/stage}">the attempt's stage, and why it failed</output_port>
+      <MetadataFields>
+        <Metadata description="closes the hand on the grasp being tried; SUCCESS once the fingers stop" />
+      </MetadataFields>
+    </Action>
+    <Condition ID="CheckGrip">
+      <input_port name="candidate" type="Grasp" default="{/grasp/candidate}">the grasp being tried</input_port>
+      <input_port name="execution" type="GraspExecution" default="{/grasp/execution}">the attempt under way and what its steps measured</input_port>
+      <output_port name="stage" type="StageReport" default="{/grasp/stage}">the attempt's stage, and why it failed</output_port>
+      <MetadataFields>
+        <Metadata description="SUCCESS when the closed fingers grip something (neither nothing nor air)" />
+      </MetadataFields>
+    </Condition>
+    <Action ID="KeepGrip">
+      <output_port name="stage" type="StageReport" default="{/grasp/stage}">the attempt's stage, and why it failed</output_port>
+      <MetadataFields>
+        <Metadata description="RUNNING while the fingers hold something, FAILURE once it slipped out" />
+      </MetadataFields>
+    </Action>
+    <Action ID="Weigh">
+      <input_port name="settle_s" type="double" default="0.3">seconds for the load to settle</input_port>
+      <input_port name="weigh_s" type="double" default="0.3">seconds of samples to average</input_port>
+      <inout_port name="execution" type="GraspExecution" default="{/grasp/execution}">the attempt under way and what its steps measured</inout_port>
+      <output_port name="stage" type="StageReport" default="{/grasp/stage}">the attempt's stage, and why it failed</output_port>
+      <MetadataFields>
+        <Metadata description="weighs the load with the wrist F/T sensor" />
+      </MetadataFields>
+    </Action>
+    <Condition ID="CheckWeight">
+      <input_port name="candidate" type="Grasp" default="{/grasp/candidate}">the grasp being tried</input_port>
+      <inout_port name="execution" type="GraspExecution" default="{/grasp/execution}">the attempt under way and what its steps measured</inout_port>
+      <output_port name="stage" type="StageReport" default="{/grasp/stage}">the attempt's stage, and why it failed</output_port>
+      <output_port name="attempts" type="list[GraspAttempt]" default="{/grasp/attempts}">every attempt, for the run record</output_port>
       <output_port name="active" type="Grasp" default="{/grasp/active}">the grasp that holds it</output_port>
       <MetadataFields>
-        <Metadata description="executes the plan's grasps in rank order until one holds, verified by weight" />
+        <Metadata description="SUCCESS when the load weighs what the target may and the grip holds: the grasp becomes the active one" />
+      </MetadataFields>
+    </Condition>
+    <Action ID="NoteFailure">
+      <input_port name="stage" type="StageReport" default="{/grasp/stage}">the stage that failed, and why</input_port>
+      <input_port name="candidate" type="Grasp" default="{/grasp/candidate}">the grasp being tried</input_port>
+      <inout_port name="execution" type="GraspExecution" default="{/grasp/execution}">the attempt under way and what its steps measured</inout_port>
+      <output_port name="attempts" type="list[GraspAttempt]" default="{/grasp/attempts}">every attempt, for the run record</output_port>
+      <MetadataFields>
+        <Metadata description="records the failed attempt and stops the arm; FAILURE when a device failed" />
+      </MetadataFields>
+    </Action>
+    <Condition ID="NothingToPutDown">
+      <input_port name="stage" type="StageReport" default="{/grasp/stage}">the attempt's stage, and why it failed</input_port>
+      <input_port name="execution" type="GraspExecution" default="{/grasp/execution}">the attempt under way and what its steps measured</input_port>
+      <MetadataFields>
+        <Metadata description="SUCCESS unless the hand still carries the object after a failed lift" />
+      </MetadataFields>
+    </Condition>
+    <Action ID="OpenForGrasp">
+      <input_port name="max_wait_s" type="double" default="2">seconds to wait at most</input_port>
+      <input_port name="candidate" type="Grasp" default="{/grasp/candidate}">the grasp being tried</input_port>
+      <MetadataFields>
+        <Metadata description="opens the hand to the opening of the grasp being tried" />
+      </MetadataFields>
+    </Action>
+    <Action ID="GiveUp">
+      <input_port name="execution" type="GraspExecution" default="{/grasp/execution}">the attempt under way and what its steps measured</input_port>
+      <output_port name="needs_reperceive" type="bool" default="{/grasp/needs_reperceive}">the plan's grasps failed: look again</output_port>
+      <MetadataFields>
+        <Metadata description="FAILURE after the attempts, asking for a fresh look (unless a device failed)" />
       </MetadataFields>
     </Action>
     <Action ID="RelocateTarget">
@@ -241,13 +393,15 @@
       </MetadataFields>
     </Action>
     <Action ID="MoveArm">
-      <input_port name="target" type="std::string">above_grasp: the TCP pose of the grasp that holds the object (/grasp/active), raised by dz metres; stored: the TCP pose stored at a blackboard key (pose_key; port pose in a tree file); home: the arm's home posture (joint space)</input_port>
+      <input_port name="target" type="std::string">above_grasp: the TCP pose of the grasp that holds the object (/grasp/active), raised by dz metres; stored: the TCP pose stored at a blackboard key (pose_key; port pose in a tree file); home: the arm's home posture (joint space); rise: straight up to height_m from where the TCP is, before a transit; no motion when no transit is needed or the TCP is clear already (at most 2 cm lower); transit: above the pre-grasp of the grasp being tried (/grasp/candidate) at height_m, in its orientation; no motion when the TCP is near the pre-grasp already or the pre-grasp is at height_m or higher; pregrasp: the pre-grasp pose of the grasp being tried (/grasp/candidate); grasp: the TCP pose of the grasp being tried (/grasp/candidate), raised by dz metres; backoff: back from where the TCP is along the approach of the grasp being tried (/grasp/candidate), by its approach distance</input_port>
       <input_port name="dz" type="double" default="0">above_grasp: how far above the grasp, m</input_port>
       <input_port name="pose" type="np.ndarray[4x4]">stored: the key of the pose</input_port>
       <input_port name="speed_mps" type="double">TCP speed (the arm's default if unset)</input_port>
       <input_port name="tolerance_m" type="double" default="0">how near the target a stopped motion counts as arrived</input_port>
+      <input_port name="height_m" type="double">rise, transit: the transit height, m</input_port>
+      <input_port name="stage" type="std::string">the grasp attempt's stage this motion is: it reports the stage, and why it failed, on /grasp/stage</input_port>
       <MetadataFields>
-        <Metadata description="moves the arm to a named target and watches the motion" />
+        <Metadata description="moves the arm to a named target and watches the motion (no motion when the target needs none)" />
       </MetadataFields>
     </Action>
     <Action ID="ComputeHandoverPose">

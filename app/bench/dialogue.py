@@ -28,8 +28,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from behaviors.dialogue.resolve import resolve
 from app.bench import Result
+from behaviors.dialogue.resolve import resolve
 from language.parse import parse, parse_objects
 from language.vocabulary import COLORS, KINDS
 

@@ -12,9 +12,10 @@ takes perception's normals; ``plan_with_normals_ms_p50`` adds estimating them fr
 ``CLUTTER_SCENES`` with 3 to 5 objects (footprints at least ``GAP_M`` apart), a random one the
 target. Per scene and planner the world is reloaded, one 640x480 frame goes through
 perception, the detection nearest the target's placement becomes ``/task/target`` (the
-dialogue's job in the app), and the grasp subtree (``PlanGrasp`` + ``ExecuteGrasp``) is ticked
-in lockstep sim time. When it gives up asking to re-perceive, the bench does what the task
-tree does: one fresh frame and one more plan, within ``MAX_SIM_S`` of sim time per scene.
+dialogue's job in the app), and the grasp subtree (``PlanGrasp``, then the product tree's
+``ExecuteGrasp``: ``trees.grasp.grasp_subtree``) is ticked in lockstep sim time. When it
+gives up asking to re-perceive, the bench does what the task tree does: one fresh frame and
+one more plan, within ``MAX_SIM_S`` of sim time per scene.
 Success: the behaviour reports the object held, and after holding 2 s more the simulator's
 ground truth (read here only, to score) has the target at least 8 cm above where it stood,
 its centre within 15 cm of the TCP (it went up with the hand). ``*_first_plan`` counts
@@ -31,17 +32,19 @@ import numpy as np
 import py_trees
 from py_trees.common import Access, Status
 
+from app.bench import Result, percentile, try_place
+from app.runner import board
 from behaviors.grasp.antipodal import plan_grasps
-from behaviors.grasp.behaviour import ATTEMPTS_KEY, REPERCEIVE_KEY, grasp_subtree
+from behaviors.grasp.behaviour import ATTEMPTS_KEY, REPERCEIVE_KEY
 from behaviors.grasp.naive import plan_grasps_naive
 from behaviors.perception import perceive
 from behaviors.perception.cloud import estimate_normals
-from app.bench import Result, percentile, try_place
 from behaviors.work import wait_for_background_work
 from hardware.hal import build_hal
 from hardware.mujoco.scene import CameraSpec, ObjectPlacement, SceneSpec
 from hardware.profile import load_profile
 from language.vocabulary import KINDS
+from trees.grasp import grasp_subtree
 
 SEED = 31
 SINGLE_SCENES = 100
@@ -163,9 +166,9 @@ def run_scene(hal, spec: SceneSpec, target: int, planner: str) -> dict:
     """One grasp of ``spec``'s object ``target`` with ``planner``: what happened."""
     hal.world.load(spec, hal.world.human.config)
     py_trees.blackboard.Blackboard.clear()
-    board = py_trees.blackboard.Client(name="bench")
+    client = py_trees.blackboard.Client(name="bench")
     for key in ("/task/target", "/perception/objects"):
-        board.register_key(key, access=Access.WRITE)
+        client.register_key(key, access=Access.WRITE)
     hal.advance(0.2)
     start_z = float(hal.world.object_truth()[target]["position"][2])
     xy = np.array([spec.objects[target].x, spec.objects[target].y])
@@ -183,8 +186,8 @@ def run_scene(hal, spec: SceneSpec, target: int, planner: str) -> dict:
                 f"({xy[0]:.2f}, {xy[1]:.2f}); saw {seen}"
             out["perception_miss"] = round_ == 0
             break
-        board.set("/task/target", obj)
-        board.set("/perception/objects", objects)
+        client.set("/task/target", obj)
+        client.set("/perception/objects", objects)
         root = grasp_subtree(planner=planner)
         py_trees.trees.setup(root, hal=hal)
         out["rounds"] = round_ + 1
@@ -197,7 +200,8 @@ def run_scene(hal, spec: SceneSpec, target: int, planner: str) -> dict:
         if root.status == Status.SUCCESS:
             held_reported = True
             break
-        out["reason"] = root.children[-1].feedback_message or root.children[0].feedback_message
+        step = root.tip()  # the step that failed, or the one still running
+        out["reason"] = f"{step.name}: {step.feedback_message}" if step else "no step ran"
         if root.status == Status.RUNNING:
             out["reason"] = f"still running after {MAX_SIM_S:.0f} s: {out['reason']}"
         if root.status != Status.FAILURE or not board().get(REPERCEIVE_KEY):

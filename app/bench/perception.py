@@ -27,8 +27,8 @@ import time
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
-from behaviors.perception import perceive
 from app.bench import Result, percentile, try_place
+from behaviors.perception import perceive
 from hardware.hal import build_hal
 from hardware.mujoco.human import HumanConfig
 from hardware.mujoco.objects import SPECS

@@ -6,8 +6,8 @@ import importlib
 import json
 import os
 
-from app.errors import BadInput
 from app.bench import BENCHES
+from app.errors import BadInput
 from hardware import netguard
 
 

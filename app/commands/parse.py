@@ -8,8 +8,8 @@ import json
 from dataclasses import dataclass
 
 from app.errors import BadInput
-from language.parse import parse, parse_objects
 from behaviors.dialogue.resolve import describe, resolve
+from language.parse import parse, parse_objects
 
 
 @dataclass(frozen=True)

@@ -109,13 +109,61 @@ class GraspPlan:
 
 
 @dataclass(frozen=True)
+class StageReport:
+    """The stage of a grasp attempt under way (``/grasp/stage``), and, once it failed, why.
+
+    Each step of an attempt writes it when it starts (``reason`` empty) and when it fails:
+    ``reason`` is the text the run record and the spoken explanation give, ``fault`` says a
+    device failed (the execution ends: no further attempt)."""
+
+    stage: str
+    reason: str = ""
+    fault: bool = False
+
+
+@dataclass(frozen=True)
+class GraspExecution:
+    """One execution of a grasp plan (``/grasp/execution``): what its steps share between
+    them, replaced (``dataclasses.replace``) as the steps go.
+
+    - ``label``, ``kind``: the target; ``expected_weight_n``: what it may weigh (low, high).
+    - ``rank``: the plan's grasp being tried (-1 before the first); ``started_s``: when its
+      attempt began; ``open``: an attempt under way that is not recorded yet.
+    - ``closed_width_m``: the finger width once closed; ``width_m``, ``weight_n``: the
+      latest width and the load weighed after the lift.
+    - ``failures``: attempts failed so far; ``last_reason``: the latest one's reason;
+      ``out_of_grasps``: the plan ran out; ``fault``: a device failed (its feedback).
+    """
+
+    label: str = "object"
+    kind: str | None = None
+    expected_weight_n: tuple[float, float] = (0.0, float("inf"))
+    rank: int = -1
+    started_s: float = 0.0
+    open: bool = False
+    closed_width_m: float | None = None
+    width_m: float | None = None
+    weight_n: float | None = None
+    failures: int = 0
+    last_reason: str = ""
+    out_of_grasps: bool = False
+    fault: str = ""
+
+    @property
+    def attempt(self) -> int:
+        """The attempt under way, counted from 1 in this execution."""
+        return self.rank + 1
+
+
+@dataclass(frozen=True)
 class GraspAttempt:
     """One executed grasp attempt, as the run record logs it.
 
-    ``outcome`` is ``held`` (lifted and the weight felt) or ``failed``; ``reason`` says what
-    went wrong (empty when held); ``stage`` the state the attempt ended in. ``width_m`` is the
-    finger width measured after closing, ``weight_n`` the load the F/T sensor felt after the
-    lift, against ``expected_weight_n`` (low, high)."""
+    ``outcome`` is ``held`` (lifted and the weight felt), ``failed`` or ``interrupted`` (the
+    execution was cancelled); ``reason`` says what went wrong (empty when held); ``stage``
+    the stage the attempt ended in (see ``StageReport``). ``width_m`` is the finger width
+    measured after closing (after weighing, once weighed), ``weight_n`` the load the F/T
+    sensor felt after the lift, against ``expected_weight_n`` (low, high)."""
 
     number: int
     rank: int
