@@ -31,9 +31,12 @@ install: system-packages $(BIN)/python
 demo: install
 	$(BIN)/handover run --profile sim --scenario scenarios/delivered_red_cup.yaml
 
+# franky-sim paces itself in real time: its tests run first, alone and one at a time (-n 0);
+# then the rest of the suite on every core (pytest-xdist, -n auto in pyproject.toml)
 test: install
 	$(BIN)/lint-imports --no-cache
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n 0 -m franky_sim
+	$(BIN)/python -m pytest -m "not franky_sim"
 
 bench: install
 	$(BIN)/handover bench --json

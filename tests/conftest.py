@@ -21,12 +21,14 @@ netguard.install_guard()
 def pytest_collection_modifyitems(items):
     """franky-sim paces itself in real time: on a starved machine its 1 kHz loop lags and a
     motion or a hand-over misses its timing (issue 20 tracks making that deterministic). The
-    tests that run it share one xdist group (one worker, one franky-sim at a time), are slow,
-    and get one rerun; a second failure fails the run, and every rerun is listed (-rR)."""
+    tests that run it are marked ``franky_sim`` (``make test`` runs them first, alone and one
+    at a time: beside the rest of the suite on 2 cores they starve), are slow, and get one
+    rerun; a second failure fails the run, and every rerun is listed (-rR)."""
     for item in items:
         if "franka" in item.nodeid:
             item.add_marker(pytest.mark.flaky(reruns=1))
             item.add_marker(pytest.mark.xdist_group("franky-sim"))
+            item.add_marker(pytest.mark.franky_sim)
             item.add_marker(pytest.mark.slow)
 
 
