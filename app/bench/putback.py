@@ -26,6 +26,7 @@ import numpy as np
 from app.bench import Result, percentile
 from app.bench.scenarios import PEOPLE, PHRASES, YES, _place
 from app.core import Run, open_hal, open_record, run_profile
+from app.errors import BadInput
 from app.runner import board
 from app.scenario import Scenario, parse_scenario
 from hardware.franka.sim import free_loopback_host
@@ -34,7 +35,17 @@ from language.vocabulary import COLORS, KINDS
 from trees import PRODUCT_TREE
 from trees.document import read as read_tree
 
-RUNS = int(os.environ.get("HANDOVER_BENCH_PUTBACK_RUNS", "30"))
+
+def runs_per_batch() -> int:
+    """``HANDOVER_BENCH_PUTBACK_RUNS`` (default 30); BadInput naming it when it is no count."""
+    text = os.environ.get("HANDOVER_BENCH_PUTBACK_RUNS", "30")
+    if not text.strip().isdigit() or int(text) < 1:
+        raise BadInput(f"HANDOVER_BENCH_PUTBACK_RUNS must be a whole number of runs (1 or "
+                       f"more), not {text!r}")
+    return int(text)
+
+
+RUNS = 30
 FIRST_SEED = 2000
 PROFILES = ("sim", "franka_sim")
 KEPT = Path("runs") / "bench-putback"  # the records of the runs that did not end not_taken
@@ -167,6 +178,8 @@ def batch(profile_name: str, hog: bool, steps: set[str], record_dir: Path) -> di
 
 
 def run() -> Result:
+    global RUNS
+    RUNS = runs_per_batch()
     result = Result("putback")
     steps = putback_steps()
     HOST[0] = free_loopback_host()
