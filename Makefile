@@ -11,7 +11,7 @@ APT_PACKAGES = python3-venv python3-pip libegl1 libegl-mesa0 libgl1-mesa-dri lib
 	libespeak-ng1 espeak-ng libportaudio2 pulseaudio pulseaudio-utils libasound2-plugins
 export MUJOCO_GL ?= egl
 
-.PHONY: system-packages install demo test bench shell
+.PHONY: system-packages install demo test test-twins bench shell
 
 system-packages:
 	@missing=$$(for p in $(APT_PACKAGES); do dpkg -s $$p >/dev/null 2>&1 || echo $$p; done); \
@@ -31,12 +31,16 @@ install: system-packages $(BIN)/python
 demo: install
 	$(BIN)/handover run --profile sim --scenario scenarios/delivered_red_cup.yaml
 
-# franky-sim paces itself in real time: its tests run first, alone and one at a time (-n 0);
-# then the rest of the suite on every core (pytest-xdist, -n auto in pyproject.toml)
+# franky-sim paces itself in real time: its quick set runs first, alone and one at a time
+# (-n 0); then the rest of the suite on every core (pytest-xdist, -n auto in pyproject.toml).
+# test-twins runs every other franky-sim test (about 8 minutes); CI runs both.
 test: install
 	$(BIN)/lint-imports --no-cache
-	$(BIN)/python -m pytest -n 0 -m franky_sim
+	$(BIN)/python -m pytest -n 0 -m "franky_sim and not slow"
 	$(BIN)/python -m pytest -m "not franky_sim"
+
+test-twins: install
+	$(BIN)/python -m pytest -n 0 -m "franky_sim and slow"
 
 bench: install
 	$(BIN)/handover bench --json

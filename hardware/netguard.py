@@ -10,6 +10,7 @@ machine: libraries included, whatever their own checks.
 
 from __future__ import annotations
 
+import functools
 import ipaddress
 import os
 import socket
@@ -33,8 +34,11 @@ def is_loopback(host: object) -> bool:
     up could itself send a packet)."""
     if isinstance(host, bytes):
         host = host.decode(errors="replace")
-    if not isinstance(host, str):
-        return False
+    return isinstance(host, str) and _is_loopback_name(host)
+
+
+@functools.lru_cache(maxsize=1024)  # a simulator sends thousands of datagrams a second
+def _is_loopback_name(host: str) -> bool:
     if host == "localhost":
         return True
     try:
@@ -71,8 +75,14 @@ def _leaves_machine(event: str, args: tuple) -> object | None:
     return None
 
 
+_AUDITED = frozenset({"socket.connect", "socket.sendto", "socket.sendmsg", "socket.getaddrinfo",
+                      "socket.gethostbyname", "socket.gethostbyname_ex",
+                      "socket.gethostbyaddr", "socket.getnameinfo"})
+
+
 def _hook(event: str, args: tuple) -> None:
-    if not event.startswith("socket.") or not loopback_only():
+    # the hook sees every audit event of the process (imports, opens, pickles): cheap first
+    if event not in _AUDITED or not loopback_only():
         return
     host = _leaves_machine(event, args)
     if host is not None:

@@ -18,18 +18,43 @@ from hardware import netguard  # noqa: E402
 netguard.install_guard()
 
 
+# The franky-sim tests `make test` runs, one of each kind: connect and check every device, a
+# motion paused and resumed, a speed cap, the contact-force guard, a starved control loop, a
+# device that stops answering, a whole hand-over and the e-stop. `make test-twins` runs them all.
+QUICK_TWIN_TESTS = (
+    "test_franka_sim_profile_hw_check_reads_arm_hand_and_netft",
+    "test_a_paused_motion_waits_and_resumes",
+    "test_a_control_loop_that_misses_its_deadlines_stops_the_arm_like_an_fr3",
+    "test_speed_limit_caps_a_running_motion[franka]",
+    "test_the_contact_force_guard_stops_the_arm_within_a_tick[franka]",
+    "test_a_device_that_stops_answering_raises_device_fault_in_bounded_time[arm-franka]",
+    "test_acceptance_scenario_outcome[delivered_red_cup-franka_sim]",
+    "test_acceptance_scenario_outcome[estop-franka_sim]",
+)
+
+
+def starts_franky_sim(item) -> bool:
+    """Marked ``franky_sim``, or parametrized on the franka backend or the franka_sim profile."""
+    if item.get_closest_marker("franky_sim"):
+        return True
+    callspec = getattr(item, "callspec", None)
+    return callspec is not None and any(
+        v in ("franka", "franka_sim") for v in callspec.params.values())
+
+
 def pytest_collection_modifyitems(items):
     """franky-sim paces itself in real time: on a starved machine its 1 kHz loop lags and a
-    motion or a hand-over misses its timing (issue 20 tracks making that deterministic). The
-    tests that run it are marked ``franky_sim`` (``make test`` runs them first, alone and one
-    at a time: beside the rest of the suite on 2 cores they starve), are slow, and get one
-    rerun; a second failure fails the run, and every rerun is listed (-rR)."""
+    motion or a hand-over misses its timing. The tests that run it are marked ``franky_sim``
+    (``make test`` runs them first, alone and one at a time: beside the rest of the suite on 2
+    cores they starve) and get one rerun; a second failure fails the run, and every rerun is
+    listed (-rR). Those beyond QUICK_TWIN_TESTS are also ``slow``: ``make test-twins``."""
     for item in items:
-        if "franka" in item.nodeid:
+        if starts_franky_sim(item):
             item.add_marker(pytest.mark.flaky(reruns=1))
             item.add_marker(pytest.mark.xdist_group("franky-sim"))
             item.add_marker(pytest.mark.franky_sim)
-            item.add_marker(pytest.mark.slow)
+            if item.name not in QUICK_TWIN_TESTS:
+                item.add_marker(pytest.mark.slow)
 
 
 @pytest.fixture(autouse=True)

@@ -102,6 +102,7 @@ def test_profiles_lists_the_lab_template_as_a_template():
     assert any(line.startswith("template lab_franka_netft:") for line in text.splitlines())
 
 
+@pytest.mark.franky_sim
 def test_franka_sim_profile_hw_check_reads_arm_hand_and_netft(tmp_path):
     from app.commands.hw import check_devices
     from hardware.hal import build_hal
@@ -118,6 +119,7 @@ def test_franka_sim_profile_hw_check_reads_arm_hand_and_netft(tmp_path):
     assert not hal.arm.simulator.running and not sim_processes(hal.arm.host)
 
 
+@pytest.mark.franky_sim
 def test_a_paused_motion_waits_and_resumes(make_hal):
     hal = make_hal("franka")
     arm = hal.arm
@@ -138,6 +140,7 @@ def test_a_paused_motion_waits_and_resumes(make_hal):
     assert progress.status == MotionStatus.REACHED, progress.message
 
 
+@pytest.mark.franky_sim
 def test_cartesian_impedance_and_the_external_wrench(make_hal):
     hal = make_hal("franka")
     arm = hal.arm
@@ -177,6 +180,7 @@ def freeze(pid: int, seconds: float) -> None:
     subprocess.Popen(["sh", "-c", f"kill -STOP {pid}; sleep {seconds}; kill -CONT {pid}"])
 
 
+@pytest.mark.franky_sim
 def test_a_control_loop_that_misses_its_deadlines_stops_the_arm_like_an_fr3(make_hal):
     """Our process (franky's 1 kHz loop) stalls 100 ms mid-motion: franky-sim aborts the
     motion with libfranka's communication_constraints_violation, as an FR3 does after 20

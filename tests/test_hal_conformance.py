@@ -135,12 +135,14 @@ def test_speed_limit_caps_a_running_motion(make_hal, backend):
     hal.arm.move_to_pose(top_down(0.60, -0.25, 0.20), 1.0)
     hal.advance(0.2)
     hal.arm.set_speed_limit(0.1)
-    hal.advance(0.3)  # braking to the new limit
     if backend == "franka":
-        # the command brakes as fast as MuJoCo's controller does; franky-sim's arm follows its
+        # the command brakes about as fast as MuJoCo's controller does (the new motion starts
+        # a few sim ms after the call, depending on the load); franky-sim's arm follows its
         # command with a tracking lag (joint PD behind an IK), so the measured speed needs ~1 s
-        assert hal.arm.commanded_tcp_speed() < 0.11
+        assert wait_until(hal, lambda: hal.arm.commanded_tcp_speed() < 0.11, 0.5)
         hal.advance(0.9)
+    else:
+        hal.advance(0.3)  # braking to the new limit
     speeds = []
     for _ in range(100):  # a second of the capped motion (it needs about 4 s to arrive)
         hal.advance(0.01)

@@ -26,6 +26,7 @@ import signal
 import struct
 import sys
 import threading
+import time
 from multiprocessing.connection import Connection
 
 import numpy as np
@@ -81,12 +82,11 @@ def make_simulator(world):
         @property
         def state(self):
             # libfranka reports the wrench the robot applies: the opposite of the environment's
-            wrench = (*(-world.external_force), 0.0, 0.0, 0.0)
-            state = super().state.replace(O_F_ext_hat_K=tuple(float(x) for x in wrench))
+            changes = {"O_F_ext_hat_K": (*(-world.external_force).tolist(), 0.0, 0.0, 0.0)}
             if self.errors:
-                flags = tuple(i in self.errors for i in range(len(state.last_motion_errors)))
-                state = state.replace(last_motion_errors=flags, reflex_reason=flags)
-            return state
+                flags = tuple(i in self.errors for i in range(ERROR_FLAGS))
+                changes.update(last_motion_errors=flags, reflex_reason=flags)
+            return super().state.replace(**changes)
 
     WorldRobot.errors = ()  # indices of the error flags the next states report (see below)
 
@@ -111,6 +111,7 @@ def make_simulator(world):
 
 # the flag's index among the robot state's error flags (libfranka-common's robot::Error enum)
 COMMUNICATION_CONSTRAINTS_VIOLATION = 25
+ERROR_FLAGS = 41  # the error flags in franky-sim's robot state (last_motion_errors)
 MAX_MISSED_COMMANDS = 20  # an FR3 stops after 20 control cycles in a row without a command
 
 
@@ -194,6 +195,30 @@ class Link:
         self._send(rid, "ok", result)
 
 
+STEP_S = 0.001  # franky-sim's control cycle: one physics step per libfranka packet
+MAX_BEHIND_S = 0.05  # further behind than this (a loaded machine): resume pacing from now
+
+
+def run_paced(server, wall_per_sim_s: float) -> None:
+    """franky-sim's own loop sleeps 1 ms minus the step's cost after every step; each sleep
+    overshoots (timer slack, a virtual machine's scheduler), so it ran at 0.6 x real time
+    here with no client at all. This one keeps an absolute schedule: an overshoot is made up
+    by the steps after it. ``wall_per_sim_s`` 0 steps as fast as the CPU allows."""
+    period = STEP_S * wall_per_sim_s
+    server.running = True
+    due = time.monotonic()
+    while server.running:
+        server.run_once(realtime=False)
+        if period <= 0:
+            continue
+        due += period
+        ahead = due - time.monotonic()
+        if ahead > 0:
+            time.sleep(ahead)
+        elif ahead < -MAX_BEHIND_S:
+            due = time.monotonic()
+
+
 def main() -> None:
     import os
 
@@ -273,7 +298,7 @@ def main() -> None:
     _die_with_parent(on_term)
     print("READY " + json.dumps(ready), flush=True)
     try:
-        server.run_forever(realtime=float(config.get("realtime", 1.0)))
+        run_paced(server, float(config.get("realtime", 1.0)))
     finally:
         if emulator is not None:
             emulator.stop()
