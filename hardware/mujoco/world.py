@@ -78,6 +78,11 @@ class MujocoWorld:
     def __init__(self, config: WorldConfig, scene: SceneSpec, human: HumanConfig) -> None:
         self.config = config
         self.lock = threading.RLock()
+        # device calls waiting for the lock: the real-time stepper lets them in between two
+        # batches of steps (a lock is not fair: a stepper that is behind would re-take it at
+        # once, and a call on a loaded machine timed out as if the simulation had stopped)
+        self._waiting = 0
+        self._waiting_lock = threading.Lock()
         self.faults: dict[str, str] = {}  # device name -> "error" | "silent"
         self._rt_thread: threading.Thread | None = None
         self._rt_stop = threading.Event()
@@ -181,7 +186,14 @@ class MujocoWorld:
             raise DeviceFault(f"{device}: no answer within {self.config.access_timeout_s:.1f} s")
         if fault:
             raise DeviceFault(f"{device}: {fault}")
-        if not self.lock.acquire(timeout=self.config.access_timeout_s):
+        with self._waiting_lock:
+            self._waiting += 1
+        try:
+            got = self.lock.acquire(timeout=self.config.access_timeout_s)
+        finally:
+            with self._waiting_lock:
+                self._waiting -= 1
+        if not got:
             raise DeviceFault(f"{device}: no answer within {self.config.access_timeout_s:.1f} s "
                               "(the simulation is not stepping)")
         try:
@@ -226,6 +238,8 @@ class MujocoWorld:
                 with self.lock:
                     for _ in range(n):
                         self._step()
+                while self._waiting and not self._rt_stop.is_set():
+                    time.sleep(0.0002)
                 if behind > 0.5:  # the CPU cannot keep up: drop the backlog, stay responsive
                     wall0, sim0 = time.monotonic(), self.time
 
