@@ -38,9 +38,14 @@ TARGETS = {  # name: what the arm moves to
     "grasp": "the TCP pose of the grasp being tried (/grasp/candidate), raised by dz metres",
     "backoff": "back from where the TCP is along the approach of the grasp being tried "
                "(/grasp/candidate), by its approach distance",
+    "withdraw": "back from where the TCP is along the approach of the grasp that held the "
+                "object (/grasp/active), by its approach distance: the open hand leaves the "
+                "object it put down the way it came",
+    "lift_clear": "straight up to height_m from where the TCP is; no motion when the TCP is "
+                  "clear already (at most 2 cm lower)",
 }
 CANDIDATE_TARGETS = ("rise", "transit", "pregrasp", "grasp", "backoff")
-HEIGHT_TARGETS = ("rise", "transit")
+HEIGHT_TARGETS = ("rise", "transit", "lift_clear")
 DZ_TARGETS = ("above_grasp", "grasp")
 STAGE_LABELS = {"pregrasp": "pre-grasp"}  # how a failure reason names its stage
 
@@ -65,11 +70,17 @@ class MoveArm(py_trees.behaviour.Behaviour):
     """SUCCESS when the TCP reached the target pose (or the target needs no motion), FAILURE
     when the motion failed, was stopped, or there is no target; the motion is stopped if the
     behaviour is cancelled. A stopped motion within ``tolerance_m`` of the target counts as
-    arrived unless a contact stopped it."""
+    arrived unless a contact stopped it.
+
+    With ``touch_n`` the move is guarded: it stops, and counts as arrived, once the wrist F/T's
+    force has changed by ``touch_n`` newtons from what it read when the move began (the
+    table taking a carried object's weight, the hand touching something). It reads every F/T
+    sample since the previous tick, so the stop comes within a tick of the touch."""
 
     def __init__(self, name: str, target: str, speed_mps: float | None = None,
                  tolerance_m: float = 0.0, dz: float = 0.0, pose_key: str | None = None,
-                 height_m: float | None = None, stage: str | None = None) -> None:
+                 height_m: float | None = None, stage: str | None = None,
+                 touch_n: float | None = None) -> None:
         super().__init__(name)
         if target not in TARGETS:
             raise ValueError(f"target must be one of {', '.join(TARGETS)}, not {target!r}")
@@ -78,8 +89,15 @@ class MoveArm(py_trees.behaviour.Behaviour):
         if dz and target not in DZ_TARGETS:
             raise ValueError(f"dz goes with target {' or '.join(DZ_TARGETS)}, and only with them")
         if (height_m is not None) != (target in HEIGHT_TARGETS):
-            raise ValueError(f"height_m goes with target {' or '.join(HEIGHT_TARGETS)}, and "
+            raise ValueError(f"height_m goes with target {', '.join(HEIGHT_TARGETS)}, and "
                              "only with them")
+        if touch_n is not None and not touch_n > 0:
+            raise ValueError(f"touch_n must be a positive force in newtons, not {touch_n!r}")
+        if touch_n is not None and target == "home":
+            raise ValueError("touch_n guards a Cartesian move, not the joint move home")
+        self.touch_n = touch_n
+        self.ft_start: np.ndarray | None = None  # the F/T force when a guarded move began
+        self.ft_seen_s = -np.inf  # the stamp of the newest F/T sample read
         self.target, self.dz, self.pose_key = target, dz, pose_key
         self.height_m, self.stage = height_m, stage or None
         self.speed, self.joints = speed_mps, target == "home"
@@ -100,7 +118,8 @@ class MoveArm(py_trees.behaviour.Behaviour):
         """The blackboard keys a target reads."""
         if target in CANDIDATE_TARGETS:
             return (CANDIDATE_KEY,)
-        return {"above_grasp": (GRASP_KEY,), "stored": (pose_key,)}.get(target, ())
+        return {"above_grasp": (GRASP_KEY,), "withdraw": (GRASP_KEY,),
+                "stored": (pose_key,)}.get(target, ())
 
     @staticmethod
     def writes(stage: str | None) -> tuple[str, ...]:
@@ -117,9 +136,15 @@ class MoveArm(py_trees.behaviour.Behaviour):
             return self.hal.arm.home_joints
         if self.target == "stored":
             return self._value(self.pose_key)
-        if self.target == "above_grasp":
+        if self.target == "lift_clear":
+            return _up_to(self.hal.arm.ee_pose(), self.height_m)
+        if self.target in ("above_grasp", "withdraw"):
             grasp = self._value(GRASP_KEY)
-            return None if grasp is None else _raised(grasp.pose, self.dz)
+            if grasp is None:
+                return None
+            if self.target == "withdraw":
+                return _backed_off(self.hal.arm.ee_pose(), grasp)
+            return _raised(grasp.pose, self.dz)
         grasp = self._value(CANDIDATE_KEY)
         if grasp is None:
             return None
@@ -129,19 +154,12 @@ class MoveArm(py_trees.behaviour.Behaviour):
             return _raised(grasp.pose, self.dz)
         tcp = self.hal.arm.ee_pose()
         if self.target == "backoff":
-            back = tcp.copy()
-            distance = float(np.linalg.norm(grasp.pose[:3, 3] - grasp.pregrasp[:3, 3])) or 0.10
-            back[:3, 3] -= grasp.approach * distance
-            return back
+            return _backed_off(tcp, grasp)
         if not needs_transit(tcp, grasp.pregrasp, self.height_m):
             return NoMotion("the pre-grasp is near" if grasp.pregrasp[2, 3] < self.height_m
                             else f"the pre-grasp is {self.height_m:.2f} m high or more")
         if self.target == "rise":
-            if tcp[2, 3] >= self.height_m - CLEAR_M:
-                return NoMotion(f"clear of the objects at {tcp[2, 3]:.2f} m")
-            up = tcp.copy()
-            up[2, 3] = self.height_m
-            return up
+            return _up_to(tcp, self.height_m)
         over = grasp.pregrasp.copy()  # transit
         over[2, 3] = self.height_m
         return over
@@ -162,6 +180,9 @@ class MoveArm(py_trees.behaviour.Behaviour):
                 self.feedback_message = "no target"
                 return
             self._report()
+            if self.touch_n is not None:
+                start = self.hal.ft_sensor.wrench()
+                self.ft_start, self.ft_seen_s = start.force.copy(), start.stamp_s
             if self.joints:
                 self.hal.arm.move_to_joints(goal, self.speed or 0.5)
             else:
@@ -184,6 +205,15 @@ class MoveArm(py_trees.behaviour.Behaviour):
             self._report(hardware_feedback(exc), fault=True)
             self.feedback_message = f"arm fault: {exc}"
             return Status.FAILURE
+        if progress.status == MotionStatus.RUNNING and self.touch_n is not None:
+            try:
+                touched = self._touch()
+            except HardwareError as exc:
+                self._report(hardware_feedback(exc), fault=True)
+                self.feedback_message = f"F/T fault: {exc}"
+                return Status.FAILURE
+            if touched:
+                return Status.SUCCESS
         if progress.status == MotionStatus.RUNNING:
             self.feedback_message = f"moving at {speed:.2f} m/s" if speed > 0.002 else "waiting"
             return Status.RUNNING
@@ -196,6 +226,21 @@ class MoveArm(py_trees.behaviour.Behaviour):
             return Status.SUCCESS
         self._report(progress.message)
         return Status.FAILURE
+
+    def _touch(self) -> bool:
+        """A guarded move: True, with the arm stopped, once the F/T force changed by
+        ``touch_n`` from its value at the start, in any sample since the previous tick."""
+        times, forces = self.hal.ft_sensor.history(self.ft_seen_s)
+        if not len(times):
+            return False
+        self.ft_seen_s = float(times[-1])
+        change = float(np.max(np.linalg.norm(forces - self.ft_start, axis=1)))
+        if change < self.touch_n:
+            return False
+        self.hal.arm.stop()
+        z = self.hal.arm.ee_pose()[2, 3]
+        self.feedback_message = f"touched at z = {z:.3f} m: the F/T changed by {change:.1f} N"
+        return True
 
     def terminate(self, new_status: Status) -> None:
         if new_status == Status.INVALID and self.started and self.hal is not None:
@@ -219,6 +264,23 @@ class MoveArm(py_trees.behaviour.Behaviour):
         label = STAGE_LABELS.get(self.stage, self.stage)
         reason = failure if fault or not failure else f"{label}: {failure}"
         self.board.set(STAGE_KEY, StageReport(self.stage, reason, fault))
+
+
+def _up_to(tcp: np.ndarray, height_m: float) -> np.ndarray | NoMotion:
+    if tcp[2, 3] >= height_m - CLEAR_M:
+        return NoMotion(f"clear of the objects at {tcp[2, 3]:.2f} m")
+    up = tcp.copy()
+    up[2, 3] = height_m
+    return up
+
+
+def _backed_off(tcp: np.ndarray, grasp) -> np.ndarray:
+    """``tcp`` moved back along ``grasp``'s approach by its approach distance (10 cm if the
+    grasp has none)."""
+    back = tcp.copy()
+    distance = float(np.linalg.norm(grasp.pose[:3, 3] - grasp.pregrasp[:3, 3])) or 0.10
+    back[:3, 3] -= grasp.approach * distance
+    return back
 
 
 def _raised(pose: np.ndarray, dz: float) -> np.ndarray:

@@ -354,7 +354,11 @@ SPECS = (
                      Param("speed_mps", "double", None, "TCP speed (the arm's default if unset)"),
                      Param("tolerance_m", "double", 0.0,
                            "how near the target a stopped motion counts as arrived"),
-                     Param("height_m", "double", None, "rise, transit: the transit height, m"),
+                     Param("height_m", "double", None,
+                           "rise, transit, lift_clear: the transit height, m"),
+                     Param("touch_n", "double", None,
+                           "a guarded move: stop, as arrived, once the wrist F/T's force "
+                           "changed by this many newtons from its value at the start"),
                      Param("stage", "string", None,
                            "the grasp attempt's stage this motion is: it reports the stage, "
                            "and why it failed, on /grasp/stage")),

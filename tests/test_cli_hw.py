@@ -78,3 +78,19 @@ def test_help_is_available_for_each_command():
                  ["profiles", "--help"]):
         result = handover(*args)
         assert result.returncode == 0 and "usage" in result.stdout
+
+
+@pytest.mark.parametrize("variable, value, says", [
+    ("HANDOVER_BENCH_PUTBACK_RUNS", "lots", "HANDOVER_BENCH_PUTBACK_RUNS must be a whole number"),
+    ("HANDOVER_BENCH_PUTBACK_BATCHES", "sim:loud",
+     "HANDOVER_BENCH_PUTBACK_BATCHES lists batches from sim:quiet, sim:hog, franka_sim:quiet"),
+])
+def test_a_nonsense_bench_setting_is_one_message_and_exit_2(variable, value, says):
+    import os
+
+    result = subprocess.run([sys.executable, "-m", "app", "bench", "putback"],
+                            capture_output=True, text=True, timeout=120,
+                            env=dict(os.environ, **{variable: value}))
+    assert result.returncode == 2, result.stderr
+    assert says in result.stderr and "Traceback" not in result.stderr
+    assert result.stderr.count("\n") == 1 and result.stdout == ""

@@ -187,8 +187,19 @@ def test_not_taken_puts_the_object_back(harness):
     assert h.board("/task/outcome") == "not_taken"
     assert h.hal.gripper.is_grasped()  # never released on a timeout
     assert h.status("Put back") == "RUNNING"
-    h.until(lambda: h.runner.done, 40)
+    forces, lifted_clear_at = [], None
+    while not h.runner.done and h.hal.now() < 120:
+        h.tick()
+        if h.status("Put back") == "RUNNING":
+            forces.append(h.board("/safety/status").contact_force_n)
+        if lifted_clear_at is None and h.ended("Lift clear") == "SUCCESS":
+            lifted_clear_at = h.hal.arm.ee_pose()[:3, 3].copy()
     assert h.ended("Put back") == "SUCCESS" and h.snap.root_status == "SUCCESS"
+    # a guarded set-down: it stopped when the table took the cup's weight, not on a push
+    assert h.last["Set down"][1].startswith("touched at z = ")
+    assert max(forces) < 25.0
+    # the open hand left the way it came, then rose clear before the joint move home
+    assert lifted_clear_at is not None and lifted_clear_at[2] > 0.27
     cup = h.truth()[0]
     assert not cup["held_by_human"] and abs(cup["com"][2]) < 0.06  # standing on the table
     assert np.linalg.norm(cup["position"][:2] - [0.55, 0.12]) < 0.03

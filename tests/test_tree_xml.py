@@ -74,7 +74,7 @@ def test_named_targets_and_texts_are_data():
     """What were closures in the Python builder are named options with parameters."""
     nodes = {n.label: n for n, _ in expand(read(PRODUCT_TREE)).walk()}
     assert nodes["Lift"].ports == {"target": "above_grasp", "dz": 0.1, "tolerance_m": 0.015}
-    assert nodes["Set down"].ports["dz"] == 0.005
+    assert nodes["Set down"].ports["touch_n"] == 3.0
     assert nodes["Carry to the person"].ports["pose"] == "/handover/pose"
     assert nodes["Retreat home"].ports == {"target": "home"}
     assert nodes["Report"].ports == {"compose": "report"}
@@ -177,10 +177,10 @@ def test_checking_leaves_no_blackboard_clients_behind():
     ('<root><BehaviorTree ID="A"><AlwaysSuccess/></BehaviorTree></root>', 'BTCPP_format="4"'),
     (PRODUCT.replace("<OpenGripper ", "<OpenHand "),
      "unknown node ID 'OpenHand'; known: Sequence, ReactiveSequence, "),
-    (PRODUCT.replace('dz="0.005"', 'dz="low"'), "port dz: expected a number, got 'low'"),
+    (PRODUCT.replace('dz="0.015"', 'dz="low"'), "port dz: expected a number, got 'low'"),
     (PRODUCT.replace('target="home"', 'target="garage"', 1),
      ("port target: expected one of above_grasp, stored, home, rise, transit, pregrasp, grasp, "
-      "backoff, got 'garage'")),
+      "backoff, withdraw, lift_clear, got 'garage'")),
     (PRODUCT.replace('<HandOver name="Hand over" />', '<HandOver name="Hand over" colour="red" />'),
      "port colour: unknown port; HandOver's ports: take_timeout_s, result, outcome, presenting"),
     (PRODUCT.replace('<PlanGrasp name="Plan grasp" />',

@@ -6,8 +6,12 @@ once on a quiet machine and once beside a CPU hog (a busy process per core). Fig
 the contact force the safety guard read on the ticks of the put-back.
 
 ``HANDOVER_BENCH_PUTBACK_RUNS`` sets the runs per batch (default 30); a franka_sim run takes
-about a minute of wall time on 2 cores (franky-sim paces itself in real time). The record of
-every run that does not end ``not_taken`` is kept in ``runs/bench-putback/``.
+about a minute of wall time on 2 cores (franky-sim paces itself in real time), so the four
+batches take about two hours. ``HANDOVER_BENCH_PUTBACK_BATCHES`` picks batches, e.g.
+``sim:quiet,franka_sim:hog`` (default: all four). The record of every run that does not end
+``not_taken`` is kept in ``runs/bench-putback/``.
+
+The runs use seeds from 5000 on, held out: the put-back was tuned on seeds 2000 to 2029.
 """
 
 from __future__ import annotations
@@ -45,9 +49,23 @@ def runs_per_batch() -> int:
     return int(text)
 
 
+BATCHES = ("sim:quiet", "sim:hog", "franka_sim:quiet", "franka_sim:hog")
+
+
+def batches() -> list[tuple[str, bool]]:
+    """``HANDOVER_BENCH_PUTBACK_BATCHES`` (default all four) as (profile, hog) pairs;
+    BadInput naming it when it lists something else."""
+    text = os.environ.get("HANDOVER_BENCH_PUTBACK_BATCHES", ",".join(BATCHES))
+    chosen = [b.strip() for b in text.split(",") if b.strip()]
+    unknown = [b for b in chosen if b not in BATCHES]
+    if unknown or not chosen:
+        raise BadInput(f"HANDOVER_BENCH_PUTBACK_BATCHES lists batches from "
+                       f"{', '.join(BATCHES)}, not {text!r}")
+    return [(b.split(":")[0], b.endswith(":hog")) for b in chosen]
+
+
 RUNS = 30
-FIRST_SEED = 2000
-PROFILES = ("sim", "franka_sim")
+FIRST_SEED = 5000  # held out (tuned on 2000..2029)
 KEPT = Path("runs") / "bench-putback"  # the records of the runs that did not end not_taken
 
 
@@ -180,18 +198,18 @@ def batch(profile_name: str, hog: bool, steps: set[str], record_dir: Path) -> di
 def run() -> Result:
     global RUNS
     RUNS = runs_per_batch()
+    chosen = batches()
     result = Result("putback")
     steps = putback_steps()
     HOST[0] = free_loopback_host()
     with tempfile.TemporaryDirectory() as tmp:
-        for profile_name in PROFILES:
-            for hog in (False, True):
-                prefix = f"{profile_name}_{'hog' if hog else 'quiet'}"
-                figures = batch(profile_name, hog, steps, Path(tmp))
-                for key, value in figures.items():
-                    result.figures[f"{prefix}_{key}"] = value
-                result.goal(f"{prefix}_not_taken_pct", ">=", 100.0)
-                result.goal(f"{prefix}_max_force_n", "<=",
-                            load_profile(profile_name).safety.max_contact_force_n)
+        for profile_name, hog in chosen:
+            prefix = f"{profile_name}_{'hog' if hog else 'quiet'}"
+            figures = batch(profile_name, hog, steps, Path(tmp))
+            for key, value in figures.items():
+                result.figures[f"{prefix}_{key}"] = value
+            result.goal(f"{prefix}_not_taken_pct", ">=", 100.0)
+            result.goal(f"{prefix}_max_force_n", "<=",
+                        load_profile(profile_name).safety.max_contact_force_n)
     result.figures["runs_per_batch"] = RUNS
     return result
