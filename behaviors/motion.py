@@ -23,6 +23,9 @@ from behaviors.work import fails_on_hardware_error, hardware_feedback
 from hardware.interfaces import HardwareError, MotionStatus
 
 CLEAR_M = 0.02  # a TCP at most this far below the transit height is clear of the objects
+# after a guarded move touched: ease off to 3 mm above where the TCP stands, at 1 cm/s (an arm
+# whose command runs ahead of its position, franky-sim's, pressed on with 70 N once stopped)
+EASE_OFF_M, EASE_OFF_MPS = 0.003, 0.01
 
 TARGETS = {  # name: what the arm moves to
     "above_grasp": "the TCP pose of the grasp that holds the object (/grasp/active), "
@@ -75,7 +78,8 @@ class MoveArm(py_trees.behaviour.Behaviour):
     With ``touch_n`` the move is guarded: it stops, and counts as arrived, once the wrist F/T's
     force has changed by ``touch_n`` newtons from what it read when the move began (the
     table taking a carried object's weight, the hand touching something). It reads every F/T
-    sample since the previous tick, so the stop comes within a tick of the touch."""
+    sample since the previous tick, so the stop comes within a tick of the touch; then it
+    eases off to just above where the TCP stands, so that nothing keeps pressing."""
 
     def __init__(self, name: str, target: str, speed_mps: float | None = None,
                  tolerance_m: float = 0.0, dz: float = 0.0, pose_key: str | None = None,
@@ -98,6 +102,7 @@ class MoveArm(py_trees.behaviour.Behaviour):
         self.touch_n = touch_n
         self.ft_start: np.ndarray | None = None  # the F/T force when a guarded move began
         self.ft_seen_s = -np.inf  # the stamp of the newest F/T sample read
+        self.touched = ""  # what the guarded move felt; it is easing off
         self.target, self.dz, self.pose_key = target, dz, pose_key
         self.height_m, self.stage = height_m, stage or None
         self.speed, self.joints = speed_mps, target == "home"
@@ -169,7 +174,7 @@ class MoveArm(py_trees.behaviour.Behaviour):
 
     def initialise(self) -> None:
         self.started = False
-        self.skipped = ""
+        self.skipped = self.touched = ""
         try:
             goal = self.goal()
             if isinstance(goal, NoMotion):
@@ -205,15 +210,19 @@ class MoveArm(py_trees.behaviour.Behaviour):
             self._report(hardware_feedback(exc), fault=True)
             self.feedback_message = f"arm fault: {exc}"
             return Status.FAILURE
+        if self.touched:
+            if progress.status == MotionStatus.RUNNING:
+                return Status.RUNNING
+            self.feedback_message = self.touched
+            return Status.SUCCESS
         if progress.status == MotionStatus.RUNNING and self.touch_n is not None:
             try:
-                touched = self._touch()
+                if self._touch():
+                    return Status.RUNNING  # easing off
             except HardwareError as exc:
                 self._report(hardware_feedback(exc), fault=True)
                 self.feedback_message = f"F/T fault: {exc}"
                 return Status.FAILURE
-            if touched:
-                return Status.SUCCESS
         if progress.status == MotionStatus.RUNNING:
             self.feedback_message = f"moving at {speed:.2f} m/s" if speed > 0.002 else "waiting"
             return Status.RUNNING
@@ -228,8 +237,9 @@ class MoveArm(py_trees.behaviour.Behaviour):
         return Status.FAILURE
 
     def _touch(self) -> bool:
-        """A guarded move: True, with the arm stopped, once the F/T force changed by
-        ``touch_n`` from its value at the start, in any sample since the previous tick."""
+        """A guarded move: True once the F/T force changed by ``touch_n`` from its value at
+        the start, in any sample since the previous tick; the arm is stopped then and eases
+        off to just above where it stands."""
         times, forces = self.hal.ft_sensor.history(self.ft_seen_s)
         if not len(times):
             return False
@@ -238,8 +248,11 @@ class MoveArm(py_trees.behaviour.Behaviour):
         if change < self.touch_n:
             return False
         self.hal.arm.stop()
-        z = self.hal.arm.ee_pose()[2, 3]
-        self.feedback_message = f"touched at z = {z:.3f} m: the F/T changed by {change:.1f} N"
+        here = self.hal.arm.ee_pose()
+        self.touched = (f"touched at z = {here[2, 3]:.3f} m: the F/T changed by "
+                        f"{change:.1f} N")
+        self.feedback_message = self.touched + "; easing off"
+        self.hal.arm.move_to_pose(_raised(here, EASE_OFF_M), EASE_OFF_MPS)
         return True
 
     def terminate(self, new_status: Status) -> None:

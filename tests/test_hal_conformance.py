@@ -419,9 +419,10 @@ def test_the_contact_force_guard_stops_the_arm_within_a_tick(make_hal, backend):
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_a_guarded_move_stops_when_the_hand_touches_the_table(make_hal, backend):
     """MoveArm with ``touch_n``, as the put-back's Set down uses it: at 2 cm/s towards a pose
-    3 cm inside the table, the move stops within a tick of the fingers touching and counts as
-    arrived; the wrist feels the touch's impact (about 17 N on MuJoCo's rigid table at 2 cm/s,
-    45 N at 5 cm/s), well below the guard's limit, and no push after it."""
+    3 cm inside the table, the move stops within a tick of the fingers touching, eases off and
+    counts as arrived. The touch's impact stays below the contact-force limit (about 17 N on
+    MuJoCo's rigid table at 2 cm/s, 45 N at 5 cm/s; franky-sim's arm, whose command runs ahead
+    of it, about 35 N) and nothing presses once it has eased off."""
     import py_trees
 
     from app.runner import reset_blackboard
@@ -431,23 +432,35 @@ def test_a_guarded_move_stops_when_the_hand_touches_the_table(make_hal, backend)
     reset_blackboard()
     assert move(hal, top_down(0.50, 0.0, 0.05)).status == MotionStatus.REACHED
     hal.advance(0.5)
+    hal.ft_sensor.tare()
+    hal.advance(0.1)
     board = py_trees.blackboard.Client(name="test")
     board.register_key(key="/test/pose", access=py_trees.common.Access.WRITE)
     board.set("/test/pose", top_down(0.50, 0.0, -0.03))
     down = MoveArm("Set down", target="stored", pose_key="/test/pose", speed_mps=0.02,
                    touch_n=3.0)
     down.setup(hal=hal)
-    start = hal.now()
+    start = seen = hal.now()
+    peak = 0.0
+
+    def feel() -> float:
+        nonlocal seen
+        times, forces = hal.ft_sensor.history(seen)
+        if len(times):
+            seen = float(times[-1])
+            return float(np.max(np.linalg.norm(forces, axis=1)))
+        return 0.0
+
     down.tick_once()
     while down.status == Status.RUNNING and hal.now() - start < 5.0:
         hal.advance(0.02)
+        peak = max(peak, feel())
         down.tick_once()
     assert down.status == Status.SUCCESS, down.feedback_message
     assert down.feedback_message.startswith("touched at z = "), down.feedback_message
-    assert wait_until(hal, lambda: hal.arm.ee_speed() < 0.005, 0.5)
-    stopped = hal.now()
-    hal.advance(0.3)
-    times, forces = hal.ft_sensor.history(start)
-    assert np.max(np.linalg.norm(forces, axis=1)) < 30.0
-    assert np.max(np.linalg.norm(forces[times > stopped], axis=1)) < 10.0  # resting, not pushing
+    assert peak < hal.profile.safety.max_contact_force_n
     assert hal.arm.ee_pose()[2, 3] > -0.01  # it did not push on to the target inside the table
+    hal.advance(0.5)
+    feel()
+    hal.advance(0.2)
+    assert feel() < 5.0  # eased off: resting, not pressing
