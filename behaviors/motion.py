@@ -19,6 +19,7 @@ from py_trees.common import Access, Status
 from behaviors.grasp.behaviour import ACTIVE_KEY as GRASP_KEY  # the Grasp that holds the object
 from behaviors.grasp.behaviour import CANDIDATE_KEY, STAGE_KEY  # the Grasp tried; its stage
 from behaviors.grasp.types import StageReport
+from behaviors.task import OBJECTS_KEY, TARGET_KEY
 from behaviors.work import fails_on_hardware_error, hardware_feedback
 from hardware.interfaces import HardwareError, MotionStatus
 
@@ -26,6 +27,7 @@ CLEAR_M = 0.02  # a TCP at most this far below the transit height is clear of th
 # after a guarded move touched: ease off to 3 mm above where the TCP stands, at 1 cm/s (an arm
 # whose command runs ahead of its position, franky-sim's, pressed on with 70 N once stopped)
 EASE_OFF_M, EASE_OFF_MPS = 0.003, 0.01
+CARRY_CLEARANCE_M = 0.05  # how far the held object passes above every other object
 
 TARGETS = {  # name: what the arm moves to
     "above_grasp": "the TCP pose of the grasp that holds the object (/grasp/active), "
@@ -46,9 +48,16 @@ TARGETS = {  # name: what the arm moves to
                 "object it put down the way it came",
     "lift_clear": "straight up to height_m from where the TCP is; no motion when the TCP is "
                   "clear already (at most 2 cm lower)",
+    "carry_height": "straight up from where the TCP is to the carrying height: the held "
+                    "object (/grasp/active) 5 cm above every other object seen "
+                    "(/perception/objects but /task/target), and at least height_m; no motion "
+                    "when the TCP is that high already (at most 2 cm lower)",
+    "over_spot": "above the spot the held object was taken from (/grasp/active), at the "
+                 "carrying height (see carry_height), in the grasp's orientation",
 }
+CARRY_TARGETS = ("carry_height", "over_spot")
 CANDIDATE_TARGETS = ("rise", "transit", "pregrasp", "grasp", "backoff")
-HEIGHT_TARGETS = ("rise", "transit", "lift_clear")
+HEIGHT_TARGETS = ("rise", "transit", "lift_clear", *CARRY_TARGETS)
 DZ_TARGETS = ("above_grasp", "grasp")
 STAGE_LABELS = {"pregrasp": "pre-grasp"}  # how a failure reason names its stage
 
@@ -123,6 +132,8 @@ class MoveArm(py_trees.behaviour.Behaviour):
         """The blackboard keys a target reads."""
         if target in CANDIDATE_TARGETS:
             return (CANDIDATE_KEY,)
+        if target in CARRY_TARGETS:
+            return (GRASP_KEY, OBJECTS_KEY, TARGET_KEY)
         return {"above_grasp": (GRASP_KEY,), "withdraw": (GRASP_KEY,),
                 "stored": (pose_key,)}.get(target, ())
 
@@ -143,10 +154,18 @@ class MoveArm(py_trees.behaviour.Behaviour):
             return self._value(self.pose_key)
         if self.target == "lift_clear":
             return _up_to(self.hal.arm.ee_pose(), self.height_m)
-        if self.target in ("above_grasp", "withdraw"):
+        if self.target in ("above_grasp", "withdraw", *CARRY_TARGETS):
             grasp = self._value(GRASP_KEY)
             if grasp is None:
                 return None
+            if self.target in CARRY_TARGETS:
+                height = carrying_height(grasp, self._value(OBJECTS_KEY) or (),
+                                         self._value(TARGET_KEY), self.height_m)
+                if self.target == "carry_height":
+                    return _up_to(self.hal.arm.ee_pose(), height)
+                over = grasp.pose.copy()
+                over[2, 3] = height
+                return over
             if self.target == "withdraw":
                 return _backed_off(self.hal.arm.ee_pose(), grasp)
             return _raised(grasp.pose, self.dz)
@@ -277,6 +296,15 @@ class MoveArm(py_trees.behaviour.Behaviour):
         label = STAGE_LABELS.get(self.stage, self.stage)
         reason = failure if fault or not failure else f"{label}: {failure}"
         self.board.set(STAGE_KEY, StageReport(self.stage, reason, fault))
+
+
+def carrying_height(grasp, objects, held, at_least_m: float) -> float:
+    """The TCP height at which the held object clears every other object on the table by
+    ``CARRY_CLEARANCE_M``: it hangs below the TCP by the height it was grasped at (it stood
+    on the table), so the TCP goes that much above the tallest of the others."""
+    others = [o.height_m for o in objects if held is None or o.id != held.id]
+    hang = max(float(grasp.pose[2, 3]), 0.0)
+    return max(at_least_m, max(others, default=0.0) + hang + CARRY_CLEARANCE_M)
 
 
 def _up_to(tcp: np.ndarray, height_m: float) -> np.ndarray | NoMotion:

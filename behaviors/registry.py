@@ -355,7 +355,8 @@ SPECS = (
                      Param("tolerance_m", "double", 0.0,
                            "how near the target a stopped motion counts as arrived"),
                      Param("height_m", "double", None,
-                           "rise, transit, lift_clear: the transit height, m"),
+                           "rise, transit, lift_clear: the transit height; carry_height, "
+                           "over_spot: the least carrying height, m"),
                      Param("touch_n", "double", None,
                            "a guarded move: stop, as arrived, once the wrist F/T's force "
                            "changed by this many newtons from its value at the start"),

@@ -180,7 +180,7 @@ def test_checking_leaves_no_blackboard_clients_behind():
     (PRODUCT.replace('dz="0.015"', 'dz="low"'), "port dz: expected a number, got 'low'"),
     (PRODUCT.replace('target="home"', 'target="garage"', 1),
      ("port target: expected one of above_grasp, stored, home, rise, transit, pregrasp, grasp, "
-      "backoff, withdraw, lift_clear, got 'garage'")),
+      "backoff, withdraw, lift_clear, carry_height, over_spot, got 'garage'")),
     (PRODUCT.replace('<HandOver name="Hand over" />', '<HandOver name="Hand over" colour="red" />'),
      "port colour: unknown port; HandOver's ports: take_timeout_s, result, outcome, presenting"),
     (PRODUCT.replace('<PlanGrasp name="Plan grasp" />',

@@ -11,6 +11,7 @@
           <SubTree ID="Grasp" _autoremap="true" />
           <Sequence name="Carry">
             <MoveArm name="Lift" target="above_grasp" dz="0.1" tolerance_m="0.015" />
+            <MoveArm name="Rise to carry" target="carry_height" tolerance_m="0.03" height_m="0.3" />
             <ComputeHandoverPose name="Compute handover pose" />
             <MoveArm name="Carry to the person" target="stored" pose="{/handover/pose}" speed_mps="0.5" tolerance_m="0.015" />
           </Sequence>
@@ -121,6 +122,8 @@
   </BehaviorTree>
   <BehaviorTree ID="PutBack">
     <Sequence name="Put back">
+      <MoveArm name="Rise to carry back" target="carry_height" tolerance_m="0.03" height_m="0.3" />
+      <MoveArm name="Over the spot" target="over_spot" tolerance_m="0.03" height_m="0.3" />
       <MoveArm name="Above the spot" target="above_grasp" dz="0.1" tolerance_m="0.015" />
       <MoveArm name="Lower to the spot" target="above_grasp" dz="0.015" speed_mps="0.15" tolerance_m="0.015" />
       <MoveArm name="Set down" target="above_grasp" dz="-0.005" speed_mps="0.02" tolerance_m="0.015" touch_n="3" />
@@ -395,12 +398,12 @@
       </MetadataFields>
     </Action>
     <Action ID="MoveArm">
-      <input_port name="target" type="std::string">above_grasp: the TCP pose of the grasp that holds the object (/grasp/active), raised by dz metres; stored: the TCP pose stored at a blackboard key (pose_key; port pose in a tree file); home: the arm's home posture (joint space); rise: straight up to height_m from where the TCP is, before a transit; no motion when no transit is needed or the TCP is clear already (at most 2 cm lower); transit: above the pre-grasp of the grasp being tried (/grasp/candidate) at height_m, in its orientation; no motion when the TCP is near the pre-grasp already or the pre-grasp is at height_m or higher; pregrasp: the pre-grasp pose of the grasp being tried (/grasp/candidate); grasp: the TCP pose of the grasp being tried (/grasp/candidate), raised by dz metres; backoff: back from where the TCP is along the approach of the grasp being tried (/grasp/candidate), by its approach distance; withdraw: back from where the TCP is along the approach of the grasp that held the object (/grasp/active), by its approach distance: the open hand leaves the object it put down the way it came; lift_clear: straight up to height_m from where the TCP is; no motion when the TCP is clear already (at most 2 cm lower)</input_port>
+      <input_port name="target" type="std::string">above_grasp: the TCP pose of the grasp that holds the object (/grasp/active), raised by dz metres; stored: the TCP pose stored at a blackboard key (pose_key; port pose in a tree file); home: the arm's home posture (joint space); rise: straight up to height_m from where the TCP is, before a transit; no motion when no transit is needed or the TCP is clear already (at most 2 cm lower); transit: above the pre-grasp of the grasp being tried (/grasp/candidate) at height_m, in its orientation; no motion when the TCP is near the pre-grasp already or the pre-grasp is at height_m or higher; pregrasp: the pre-grasp pose of the grasp being tried (/grasp/candidate); grasp: the TCP pose of the grasp being tried (/grasp/candidate), raised by dz metres; backoff: back from where the TCP is along the approach of the grasp being tried (/grasp/candidate), by its approach distance; withdraw: back from where the TCP is along the approach of the grasp that held the object (/grasp/active), by its approach distance: the open hand leaves the object it put down the way it came; lift_clear: straight up to height_m from where the TCP is; no motion when the TCP is clear already (at most 2 cm lower); carry_height: straight up from where the TCP is to the carrying height: the held object (/grasp/active) 5 cm above every other object seen (/perception/objects but /task/target), and at least height_m; no motion when the TCP is that high already (at most 2 cm lower); over_spot: above the spot the held object was taken from (/grasp/active), at the carrying height (see carry_height), in the grasp's orientation</input_port>
       <input_port name="dz" type="double" default="0">above_grasp: how far above the grasp, m</input_port>
       <input_port name="pose" type="np.ndarray[4x4]">stored: the key of the pose</input_port>
       <input_port name="speed_mps" type="double">TCP speed (the arm's default if unset)</input_port>
       <input_port name="tolerance_m" type="double" default="0">how near the target a stopped motion counts as arrived</input_port>
-      <input_port name="height_m" type="double">rise, transit, lift_clear: the transit height, m</input_port>
+      <input_port name="height_m" type="double">rise, transit, lift_clear: the transit height; carry_height, over_spot: the least carrying height, m</input_port>
       <input_port name="touch_n" type="double">a guarded move: stop, as arrived, once the wrist F/T's force changed by this many newtons from its value at the start</input_port>
       <input_port name="stage" type="std::string">the grasp attempt's stage this motion is: it reports the stage, and why it failed, on /grasp/stage</input_port>
       <MetadataFields>
