@@ -292,3 +292,16 @@ def test_a_device_fault_mid_task_never_escapes_tick(harness):
     attempts = h.board("/grasp/attempts")
     assert attempts and all(a.outcome == "failed" for a in attempts)
     assert all("gripper" in a.reason for a in attempts)
+
+
+def test_a_box_carried_back_past_a_bottle_clears_it(tmp_path):
+    """Bench putback's run 5002: the person walks away, and the red box goes back to its spot
+    with a blue bottle standing between. It is carried at a height where it clears the bottle,
+    then lowered straight onto its spot (a straight line had hit the bottle with 87 N)."""
+    from app.bench.putback import putback_steps, random_putback_scenario, run_one
+
+    scenario = random_putback_scenario(5002)
+    assert [o.kind for o in scenario.scene().objects] == ["box", "can", "bottle"]
+    run = run_one(scenario, "sim", tmp_path, putback_steps())
+    assert run["outcome"] == "not_taken", run["reason"]
+    assert run["max_force_n"] < 20.0

@@ -11,7 +11,8 @@ batches take about two hours. ``HANDOVER_BENCH_PUTBACK_BATCHES`` picks batches, 
 ``sim:quiet,franka_sim:hog`` (default: all four). The record of every run that does not end
 ``not_taken`` is kept in ``runs/bench-putback/``.
 
-The runs use seeds from 5000 on, held out: the put-back was tuned on seeds 2000 to 2029.
+The runs use seeds from 6000 on, held out: the put-back was tuned on seeds 2000 to 2029 and
+fixed after 5000 to 5004 (5002: a box carried back into a bottle, now a test).
 """
 
 from __future__ import annotations
@@ -65,7 +66,7 @@ def batches() -> list[tuple[str, bool]]:
 
 
 RUNS = 30
-FIRST_SEED = 5000  # held out (tuned on 2000..2029)
+FIRST_SEED = 6000  # held out (tuned on 2000..2029, fixed after 5000..5004)
 KEPT = Path("runs") / "bench-putback"  # the records of the runs that did not end not_taken
 
 
