@@ -24,9 +24,9 @@ from behaviors.work import fails_on_hardware_error, hardware_feedback
 from hardware.interfaces import HardwareError, MotionStatus
 
 CLEAR_M = 0.02  # a TCP at most this far below the transit height is clear of the objects
-# after a guarded move touched: ease off to 3 mm above where the TCP stands, at 1 cm/s (an arm
+# after a guarded move touched: ease off to 3 mm above where the TCP stands, at 2 cm/s (an arm
 # whose command runs ahead of its position, franky-sim's, pressed on with 70 N once stopped)
-EASE_OFF_M, EASE_OFF_MPS = 0.003, 0.01
+EASE_OFF_M, EASE_OFF_MPS = 0.003, 0.02
 CARRY_CLEARANCE_M = 0.05  # how far the held object passes above every other object
 
 TARGETS = {  # name: what the arm moves to
@@ -257,8 +257,9 @@ class MoveArm(py_trees.behaviour.Behaviour):
 
     def _touch(self) -> bool:
         """A guarded move: True once the F/T force changed by ``touch_n`` from its value at
-        the start, in any sample since the previous tick; the arm is stopped then and eases
-        off to just above where it stands."""
+        the start, in any sample since the previous tick. The move then hands over at once to
+        easing off to just above where the arm stands (no stop in between: on an FR3 a stop
+        holds the last command, pressing, until the next motion can start)."""
         times, forces = self.hal.ft_sensor.history(self.ft_seen_s)
         if not len(times):
             return False
@@ -266,7 +267,6 @@ class MoveArm(py_trees.behaviour.Behaviour):
         change = float(np.max(np.linalg.norm(forces - self.ft_start, axis=1)))
         if change < self.touch_n:
             return False
-        self.hal.arm.stop()
         here = self.hal.arm.ee_pose()
         self.touched = (f"touched at z = {here[2, 3]:.3f} m: the F/T changed by "
                         f"{change:.1f} N")

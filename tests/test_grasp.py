@@ -608,7 +608,7 @@ def test_the_execute_grasp_tree_is_in_the_product_file_twice():
     assert uses == [("ExecuteGrasp", "Execute grasp"), ("ExecuteGrasp", "Execute grasp again")]
     moves = {n.ports.get("stage", n.label): n.ports["tolerance_m"]
              for n, _ in expand(doc, "ExecuteGrasp").walk() if n.tag == "MoveArm"}
-    named = {"Lower": "lower", "Back off": "backoff"}
+    named = {"Lower": "lower", "Put it down": "lower", "Back off": "backoff"}
     assert {named.get(k, k): v for k, v in moves.items()} == TOLERANCE_M
     built = create_execute_grasp_subtree(max_attempts=5, state_timeout_s=3.0)
     retry = next(b for b in built.iterate() if isinstance(b, py_trees.decorators.Retry))

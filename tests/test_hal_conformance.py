@@ -418,11 +418,12 @@ def test_the_contact_force_guard_stops_the_arm_within_a_tick(make_hal, backend):
 
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_a_guarded_move_stops_when_the_hand_touches_the_table(make_hal, backend):
-    """MoveArm with ``touch_n``, as the put-back's Set down uses it: at 2 cm/s towards a pose
+    """MoveArm with ``touch_n``, as the put-back's Set down uses it: at 1 cm/s towards a pose
     3 cm inside the table, the move stops within a tick of the fingers touching, eases off and
-    counts as arrived. The touch's impact stays below the contact-force limit (about 17 N on
-    MuJoCo's rigid table at 2 cm/s, 45 N at 5 cm/s; franky-sim's arm, whose command runs ahead
-    of it, about 35 N) and nothing presses once it has eased off."""
+    counts as arrived. The touch's impact stays below the contact-force limit and nothing
+    presses once it has eased off. The impact grows faster than the speed: on franky-sim's
+    stiff arm about 25 N at 1 cm/s (28 N with both cores busy), 56 N at 2 cm/s (76 N on a
+    slower machine), which is why the last centimetres go at 1 cm/s."""
     import py_trees
 
     from app.runner import reset_blackboard
@@ -437,7 +438,7 @@ def test_a_guarded_move_stops_when_the_hand_touches_the_table(make_hal, backend)
     board = py_trees.blackboard.Client(name="test")
     board.register_key(key="/test/pose", access=py_trees.common.Access.WRITE)
     board.set("/test/pose", top_down(0.50, 0.0, -0.03))
-    down = MoveArm("Set down", target="stored", pose_key="/test/pose", speed_mps=0.02,
+    down = MoveArm("Set down", target="stored", pose_key="/test/pose", speed_mps=0.01,
                    touch_n=3.0)
     down.setup(hal=hal)
     start = seen = hal.now()
@@ -452,7 +453,7 @@ def test_a_guarded_move_stops_when_the_hand_touches_the_table(make_hal, backend)
         return 0.0
 
     down.tick_once()
-    while down.status == Status.RUNNING and hal.now() - start < 5.0:
+    while down.status == Status.RUNNING and hal.now() - start < 8.0:
         hal.advance(0.02)
         peak = max(peak, feel())
         down.tick_once()

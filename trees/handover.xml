@@ -104,7 +104,10 @@
                   <Fallback name="Put down if carrying">
                     <NothingToPutDown name="Nothing to put down?" />
                     <Timeout name="Lower within 12 s" msec="12000">
-                      <MoveArm name="Lower" target="grasp" speed_mps="0.05" tolerance_m="1" touch_n="3" />
+                      <Sequence name="Lower and set down">
+                        <MoveArm name="Lower" target="grasp" dz="0.015" speed_mps="0.05" tolerance_m="1" touch_n="3" />
+                        <MoveArm name="Put it down" target="grasp" dz="-0.005" speed_mps="0.01" tolerance_m="1" touch_n="3" />
+                      </Sequence>
                     </Timeout>
                   </Fallback>
                   <OpenForGrasp name="Open" max_wait_s="2" />
@@ -126,7 +129,7 @@
       <MoveArm name="Over the spot" target="over_spot" tolerance_m="0.03" height_m="0.3" />
       <MoveArm name="Above the spot" target="above_grasp" dz="0.1" tolerance_m="0.015" />
       <MoveArm name="Lower to the spot" target="above_grasp" dz="0.015" speed_mps="0.15" tolerance_m="0.015" />
-      <MoveArm name="Set down" target="above_grasp" dz="-0.005" speed_mps="0.02" tolerance_m="0.015" touch_n="3" />
+      <MoveArm name="Set down" target="above_grasp" dz="-0.005" speed_mps="0.01" tolerance_m="0.015" touch_n="3" />
       <OpenGripper name="Let go" />
       <MoveArm name="Withdraw" target="withdraw" speed_mps="0.15" tolerance_m="0.015" />
       <MoveArm name="Lift clear" target="lift_clear" speed_mps="0.3" tolerance_m="0.03" height_m="0.3" />
