@@ -60,10 +60,14 @@ class RunRecord:
     def event(self, sim_time: float, kind: str, **data: Any) -> None:
         self.write({"type": "event", "t": round(sim_time, 4), "event": kind, **data})
 
-    def tick(self, number: int, sim_time: float, tree: list[dict]) -> None:
-        """The tree's snapshot: a list of plain dicts (name, status, feedback, ...)."""
-        self.write({"type": "tick", "n": number, "t": round(sim_time, 4), "tree": tree},
-                   plain=True)
+    def tick(self, number: int, sim_time: float, tree: list[dict],
+             arm: dict | None = None) -> None:
+        """The tree's snapshot: a list of plain dicts (name, status, feedback, ...); ``arm``:
+        where the arm was and what it felt on that tick (see ``TreeRunner.arm_state``)."""
+        line = {"type": "tick", "n": number, "t": round(sim_time, 4), "tree": tree}
+        if arm is not None:
+            line["arm"] = arm
+        self.write(line, plain=True)
 
     def close(self) -> None:
         if not self._file.closed:

@@ -17,6 +17,7 @@ from py_trees.common import Status
 from app.record import RunRecord
 from behaviors.safety.behaviour import safety_board
 from behaviors.work import wait_for_background_work
+from hardware.interfaces import HardwareError
 
 TICK_PERIOD_S = 0.02  # 50 Hz: a pull is noticed within 20 ms
 
@@ -89,13 +90,29 @@ class TreeRunner:
         now = self.hal.now()
         snap = self.snapshot(now)
         if self.record is not None:
-            self.record.tick(snap.number, now, [vars(b) for b in snap.behaviours])
+            self.record.tick(snap.number, now, [vars(b) for b in snap.behaviours],
+                             self.arm_state())
             self.record_events(now)
         self.last = snap
         if advance:
             wait_for_background_work(self.hal)  # lockstep: jobs end before time moves
             self.hal.advance(self.tick_period_s)
         return snap
+
+    def arm_state(self) -> dict | None:
+        """The TCP position (m), joint positions (rad), TCP speed (m/s) and the forces the
+        safety guard read this tick (N), for the run record; None when the arm does not
+        answer (the safety guard reports that)."""
+        status = self.board.get("/safety/status")
+        try:
+            arm = self.hal.arm
+            tcp, q, speed = arm.ee_pose()[:3, 3], arm.joint_state().position, arm.ee_speed()
+        except HardwareError:
+            return None
+        return {"tcp_m": [round(float(x), 4) for x in tcp],
+                "q_rad": [round(float(x), 4) for x in q], "speed_mps": round(float(speed), 3),
+                "wrist_force_n": round(status.wrist_force_n, 2),
+                "external_force_n": round(status.external_force_n, 2)}
 
     def snapshot(self, now: float) -> TickSnapshot:
         snap = TickSnapshot(self.ticks, now, self.root.status.value)

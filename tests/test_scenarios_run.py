@@ -49,6 +49,11 @@ def test_acceptance_scenario_outcome(path, profile, tmp_path):
     assert lines[-1]["event"] == "outcome" and lines[-1]["outcome"] == summary["outcome"]
     kinds = {line.get("event") for line in lines}
     assert "dialogue" in kinds and "safety" in kinds
+    # each tick says where the arm was and what each force sensor read on it
+    arms = [line["arm"] for line in lines if line["type"] == "tick"]
+    assert all(len(a["tcp_m"]) == 3 and len(a["q_rad"]) == 7 for a in arms)
+    felt = max(max(a["wrist_force_n"], a["external_force_n"]) for a in arms)
+    assert felt == pytest.approx(summary["max_contact_force_n"], abs=0.011)
 
 
 def test_same_seed_same_run(tmp_path):

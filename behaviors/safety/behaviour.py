@@ -27,7 +27,9 @@ class SafetyStatus:
     """What the console shows: the zone, the separation and the speed the arm may have."""
 
     separation: Separation | None = None
-    contact_force_n: float = 0.0
+    contact_force_n: float = 0.0  # the larger of the two below
+    wrist_force_n: float = 0.0  # the wrist F/T's largest since the previous tick
+    external_force_n: float = 0.0  # the arm's external wrench estimate
     stopped: bool = False
     reason: str = ""
     events: list[SafetyEvent] = field(default_factory=list)
@@ -228,7 +230,8 @@ class ContactForceLimit(py_trees.behaviour.Behaviour):
             return self._trip(f"force sensing lost: {exc}", "device_fault")
         ext_n = ext.force_norm if ext is not None else 0.0
         force = max(ft, ext_n)
-        self.board.get("/safety/status").contact_force_n = force
+        status = self.board.get("/safety/status")
+        status.contact_force_n, status.wrist_force_n, status.external_force_n = force, ft, ext_n
         if force > self.limit:
             source = "the wrist F/T sensor" if ft >= ext_n else "the arm's external wrench"
             return self._trip(f"contact force {force:.0f} N above the {self.limit:.0f} N limit "

@@ -60,8 +60,8 @@ def make_simulator(world):
         world's gripper model (a grasp closes until the fingers stall on the object, then
         squeezes with the commanded force, as the Franka Hand does; franky-sim's own hand
         only servoes to the commanded width). The external wrench estimate is filled in as
-        the MuJoCo backend measures it: contact forces on the robot from anything but the
-        object between its fingers (franky-sim itself reports zero)."""
+        the MuJoCo backend measures it: the net contact force on the robot, a held object's
+        included (franky-sim itself reports zero)."""
 
         grasp_next = False  # set by the gripper server's start_grasp (see main)
 

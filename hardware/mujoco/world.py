@@ -122,12 +122,6 @@ class MujocoWorld:
             robot_root = m.body("fr3_link0").id
             self.robot_geom = np.array([self._descends(m.geom_bodyid[g], robot_root)
                                         for g in range(m.ngeom)])
-            finger_bodies = {m.body("left_finger").id, m.body("right_finger").id}
-            self.finger_geom = np.array([m.geom_bodyid[g] in finger_bodies for g in range(m.ngeom)])
-            obj_set = set(self.object_bodies)
-            self.object_of_geom = np.array([
-                self.object_bodies.index(self._root_body(m.geom_bodyid[g]))
-                if self._root_body(m.geom_bodyid[g]) in obj_set else -1 for g in range(m.ngeom)])
             self.table_geom = m.geom("table").id
             self.rng = np.random.default_rng(self.config.seed)
             self.data.qpos[self.arm_qadr] = HOME_Q
@@ -171,9 +165,6 @@ class MujocoWorld:
                 return True
             body = self.model.body_parentid[body]
         return False
-
-    def _root_body(self, body: int) -> int:
-        return int(self.model.body_rootid[body])
 
     # ------------------------------------------------------------ access
 
@@ -364,24 +355,22 @@ class MujocoWorld:
             self._step()
 
     def _check_contacts(self) -> None:
-        """Contact force on the robot from anything but an object between the fingers."""
+        """The net contact force on the robot from everything else, as an arm's external
+        wrench estimate feels it: a held object's included, so the squeeze of the fingers
+        cancels and its weight, a pull on it or a knock against it remain. (Leaving out the
+        fingers' contacts but not the palm's read 28 N while a ball was carried; issue 20.)"""
         d = self.data
         if not d.ncon:
             self.contact_force = 0.0
             return
         total = np.zeros(3)
-        if True:
-            geoms = d.contact.geom[: d.ncon]
-            g1, g2 = geoms[:, 0], geoms[:, 1]
-            robot1, robot2 = self.robot_geom[g1], self.robot_geom[g2]
-            touching = robot1 ^ robot2
-            grasp = (self.finger_geom[g1] & (self.object_of_geom[g2] >= 0)) | (
-                self.finger_geom[g2] & (self.object_of_geom[g1] >= 0))
-            f6 = np.zeros(6)
-            for i in np.nonzero(touching & ~grasp)[0]:
-                mujoco.mj_contactForce(self.model, d, int(i), f6)
-                frame = d.contact.frame[i].reshape(3, 3)
-                total += frame.T @ f6[:3] * (1.0 if robot2[i] else -1.0)
+        geoms = d.contact.geom[: d.ncon]
+        robot1, robot2 = self.robot_geom[geoms[:, 0]], self.robot_geom[geoms[:, 1]]
+        f6 = np.zeros(6)
+        for i in np.nonzero(robot1 ^ robot2)[0]:
+            mujoco.mj_contactForce(self.model, d, int(i), f6)
+            frame = d.contact.frame[i].reshape(3, 3)
+            total += frame.T @ f6[:3] * (1.0 if robot2[i] else -1.0)
         self.external_force[:] = total
         self.contact_force = float(np.linalg.norm(total))
         self.max_contact_force = max(self.max_contact_force, self.contact_force)
