@@ -23,6 +23,7 @@ TORQUE_LIMITS_NM = (87.0, 87.0, 87.0, 87.0, 12.0, 12.0, 12.0)
 Q_MIN = np.array([-2.7437, -1.7837, -2.9007, -3.0421, -2.8065, 0.5445, -3.0159])
 Q_MAX = np.array([2.7437, 1.7837, 2.9007, -0.1518, 2.8065, 4.5169, 3.0159])
 HOME_Q = (0.0, -0.785398, 0.0, -2.356194, 0.0, 1.570796, 0.785398)
+DQ_MAX = np.array([2.62, 2.62, 2.62, 2.62, 5.26, 4.18, 5.26])  # joint speed limits (rad/s)
 TCP_OFFSET_M = 0.1034  # flange to the centre between the fingertips, as Franka defines it
 TCP_FRAME = "tcp"
 SHOULDER_M = np.array([0.0, 0.0, 0.333])  # joint 2 in the base frame
@@ -77,3 +78,24 @@ def fr3_model():
         f.write(arm_mjcf())
         f.flush()
         return pin.buildModelFromMJCF(f.name)
+
+
+def joint_path_tcp_speed(start: np.ndarray, goal: np.ndarray, samples: int = 16) -> float:
+    """How fast the TCP moves along the straight joint path from ``start`` to ``goal`` (seven
+    arm joints), at the fastest point of the path: the largest |J(q) (goal - start)| along it,
+    in metres per unit of the path's parameter. A joint move that runs its path at a rate of
+    r per second moves the TCP at r times this at most (to the samples' spacing), which is how
+    a joint move is held to a TCP speed cap."""
+    import pinocchio as pin
+
+    model = fr3_model()
+    data, frame = model.createData(), model.getFrameId(TCP_FRAME)
+    start, delta = np.asarray(start, dtype=float), np.asarray(goal, dtype=float) - start
+    fingers = np.full(model.nq - ARM_DOF, GRIPPER_MAX_WIDTH_M / 4)
+    peak = 0.0
+    for s in np.linspace(0.0, 1.0, samples + 1):
+        q = np.concatenate([start + s * delta, fingers])
+        jacobian = pin.computeFrameJacobian(model, data, q, frame,
+                                            pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
+        peak = max(peak, float(np.linalg.norm(jacobian[:3, :ARM_DOF] @ delta)))
+    return peak

@@ -105,6 +105,32 @@ def test_joint_motion_reaches_target(make_hal, backend):
 
 
 @pytest.mark.parametrize("backend", BACKENDS)
+def test_a_joint_move_keeps_the_tcp_within_the_speed_cap(make_hal, backend):
+    """A joint move (the retreat home) at full speed scale with the safety layer's cap at
+    0.2 m/s: the TCP never goes faster than the cap (a joint move used to scale its joint
+    speed by the cap's ratio to the top speed, which let the TCP of a long swing of the
+    shoulder run at twice the cap), and the move still arrives."""
+    hal = make_hal(backend)
+    q = hal.arm.home_joints.copy()
+    q[0] += 1.2  # the shoulder swings the TCP about 0.37 m
+    q[3] += 0.4
+    hal.arm.set_speed_limit(0.2)
+    hal.arm.move_to_joints(q, 1.0)
+    speeds = []
+    start = hal.now()
+    while hal.arm.motion_progress().status == MotionStatus.RUNNING and hal.now() - start < 12:
+        hal.advance(0.01)
+        speeds.append(hal.arm.ee_speed())
+    progress = hal.arm.motion_progress()
+    assert progress.status == MotionStatus.REACHED, progress.message
+    assert max(speeds) > 0.1  # it did not crawl
+    if backend == "mujoco":
+        assert max(speeds) < 0.21
+    else:  # franky-sim's brief spikes when its loop misses a cycle (see the speed-limit test)
+        assert np.percentile(speeds, 95) < 0.21 and max(speeds) < 0.26
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
 def test_stop_halts_within_one_control_period(make_hal, backend):
     hal = make_hal(backend)
     hal.arm.move_to_pose(top_down(0.60, -0.25, 0.20), 0.5)

@@ -431,7 +431,15 @@ class FrankaArm(_FrankyDevice, Arm):
     def _franky_motion(self, m: _Motion, state: Any) -> Any:
         f = _franky()
         if m.kind == "joints":
-            factor = min(m.speed, self._speed_cap / self.max_tcp_speed_mps)
+            # franky scales every joint's limits by the factor and moves them in step, so the
+            # path's parameter runs at most at the slowest joint's limit over its travel
+            start = np.array(state.q, dtype=float)
+            travel = np.abs(m.target - start)
+            rate = float(np.min(fr3.DQ_MAX[travel > 1e-9] / travel[travel > 1e-9])) \
+                if np.any(travel > 1e-9) else 0.0
+            peak_tcp = fr3.joint_path_tcp_speed(start, m.target) * rate
+            factor = min(m.speed, self._speed_cap / peak_tcp) if peak_tcp > 0 else m.speed
+            factor = float(np.clip(factor, 1e-3, 1.0))
             return f.JointMotion(m.target.tolist(), f.ReferenceType.Absolute,
                                  relative_dynamics_factor=f.RelativeDynamicsFactor(
                                      factor, factor, factor))

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 import pinocchio as pin
 
-from hardware.fr3 import TCP_FRAME, TORQUE_LIMITS_NM, fr3_model
+from hardware.fr3 import TCP_FRAME, TORQUE_LIMITS_NM, fr3_model, joint_path_tcp_speed
 from hardware.interfaces import MotionStatus
 from hardware.mujoco.control_law import (
     cartesian_impedance,
@@ -84,15 +84,20 @@ class CartesianPath:
 
 
 class JointPath:
-    """A linear interpolation in joint space with a speed scaled to the joint limits."""
+    """A linear interpolation in joint space with a speed scaled to the joint limits, run
+    slower where needed to keep the TCP within a speed cap."""
 
     def __init__(self, start: np.ndarray, goal: np.ndarray, speed_rad_s: float) -> None:
         self.start, self.goal = start.copy(), goal.copy()
         span = float(np.max(np.abs(goal - start)))
         self.duration = max(span / max(speed_rad_s, 1e-3), 0.05) * 1.5
         self.t = 0.0
+        # the TCP's top speed at full rate: the smooth step's rate peaks at 1.5 / duration
+        self.peak_tcp_mps = joint_path_tcp_speed(start, goal) * 1.5 / self.duration
 
-    def advance(self, dt: float, scale: float) -> None:
+    def advance(self, dt: float, max_tcp_mps: float) -> None:
+        """Move along the path for ``dt`` seconds, no faster than ``max_tcp_mps`` at the TCP."""
+        scale = min(1.0, max_tcp_mps / self.peak_tcp_mps) if self.peak_tcp_mps > 0 else 1.0
         self.t = min(self.duration, self.t + dt * scale)
 
     @property

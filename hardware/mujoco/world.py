@@ -287,7 +287,7 @@ class MujocoWorld:
                 if path.done and self.steps % 10 == 0:
                     self._finish_if_reached(path.goal)
                 return tau
-            path.advance(dt, min(1.0, v_max / max(self.config.max_tcp_speed_mps, 1e-6)))
+            path.advance(dt, v_max)
             tau = c.joint_torque(path.reference())
             err = float(np.max(np.abs(path.goal - self.data.qpos[self.arm_qadr])))
             if not path.done:
