@@ -44,6 +44,9 @@ MONITOR_PERIOD_S = 0.004
 SETTLED_RAD_S = 0.01  # joint speed norm below which the arm has stopped converging
 SETTLE_S = 1.0  # at most this long after the trajectory ends
 PAUSE_BELOW_MPS = 1e-3  # a speed cap below this is a protective pause
+# a motion is planned for 90 % of the cap, so that the small falls of a cap that follows the
+# person's distance need no new plan; a risen cap gets one once it allows 20 % more
+CAP_MARGIN, REPLAN_ABOVE = 0.9, 1.2
 
 
 def _franky():
@@ -261,6 +264,8 @@ class _Motion:
     stopped: bool = False
     paused: bool = False  # a speed limit of zero: braked to standstill, still RUNNING
     pending: bool = False  # waits for the previous motion to stop before it is sent
+    planned_mps: float = 0.0  # the sent trajectory's top TCP speed
+    free_mps: float = 0.0  # what it would be without a speed cap
 
 
 def _within_reach(pose: np.ndarray) -> np.ndarray:
@@ -430,6 +435,7 @@ class FrankaArm(_FrankyDevice, Arm):
 
     def _franky_motion(self, m: _Motion, state: Any) -> Any:
         f = _franky()
+        cap = self._speed_cap * (CAP_MARGIN if self._speed_cap < self.max_tcp_speed_mps else 1)
         if m.kind == "joints":
             # franky scales every joint's limits by the factor and moves them in step, so the
             # path's parameter runs at most at the slowest joint's limit over its travel
@@ -438,8 +444,9 @@ class FrankaArm(_FrankyDevice, Arm):
             rate = float(np.min(fr3.DQ_MAX[travel > 1e-9] / travel[travel > 1e-9])) \
                 if np.any(travel > 1e-9) else 0.0
             peak_tcp = fr3.joint_path_tcp_speed(start, m.target) * rate
-            factor = min(m.speed, self._speed_cap / peak_tcp) if peak_tcp > 0 else m.speed
-            factor = float(np.clip(factor, 1e-3, 1.0))
+            m.free_mps = peak_tcp * m.speed
+            factor = float(np.clip(cap / peak_tcp if m.free_mps > cap else m.speed, 1e-3, 1.0))
+            m.planned_mps = min(m.free_mps, cap)
             return f.JointMotion(m.target.tolist(), f.ReferenceType.Absolute,
                                  relative_dynamics_factor=f.RelativeDynamicsFactor(
                                      factor, factor, factor))
@@ -448,7 +455,8 @@ class FrankaArm(_FrankyDevice, Arm):
         target = _within_reach(m.target)
         d = target[:3, 3] - np.array(state.O_T_EE.matrix)[:3, 3]
         ratio = float(np.max(np.abs(d)) / np.linalg.norm(d)) if np.linalg.norm(d) > 1e-9 else 1
-        speed = min(m.speed, self._speed_cap)
+        speed = min(m.speed, cap)
+        m.free_mps, m.planned_mps = m.speed, speed
         factor = float(np.clip(speed * ratio / fr3.MAX_TCP_SPEED_MPS, 1e-3, 1.0))
         accel = float(np.clip(max(factor * 2, 0.5), 1e-3, 1.0))  # brakes fast to a new cap
         return f.CartesianMotion(f.Affine(target), f.ReferenceType.Absolute,
@@ -599,7 +607,14 @@ class FrankaArm(_FrankyDevice, Arm):
                 self._settle(robot)
                 robot.move(self._franky_motion(m, robot.state), asynchronous=True)
                 m.paused = m.pending = False
-            elif robot.is_in_control:  # the running motion hands over to a slower one
+            elif not m.pending and robot.is_in_control and (
+                    self._speed_cap < m.planned_mps or m.planned_mps < m.free_mps and
+                    self._speed_cap * CAP_MARGIN > m.planned_mps * REPLAN_ABOVE):
+                # the running motion hands over to one planned for the new cap: at once when
+                # the cap falls below what it keeps to, and when a risen cap is worth it; not
+                # on every small change (the cap follows the person's distance on each tick,
+                # and a re-plan per tick made the motion stutter). A pending motion is sent
+                # with the cap of its time.
                 robot.move(self._franky_motion(m, robot.state), asynchronous=True)
 
     def read(self) -> dict:
