@@ -22,6 +22,11 @@ def register(sub) -> None:
 def check_devices(hal) -> dict[str, dict]:
     """Per device: ``ok`` and its readings, or ``ok: false`` and the reason."""
     report: dict[str, dict] = {}
+    if hal.world is not None:
+        try:  # one simulator for the whole check, not one start per device
+            hal.world.open()
+        except HardwareError:
+            pass  # each device then reports why it cannot connect
     for name, device in hal.devices().items():
         t0 = time.monotonic()
         try:

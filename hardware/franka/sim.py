@@ -289,10 +289,16 @@ class SimWorld:
         self._acquired = False
         self._fovy: dict[str, float] = {}
 
-    def _call(self, *request: Any, timeout_s: float | None = None) -> Any:
-        if not self._acquired:  # the first device to connect starts the simulator
+    def open(self) -> None:
+        """Start the simulator unless this world holds it already (the first device call
+        does this; a caller that connects devices one after another opens it first, so they
+        share one simulator instead of each starting its own)."""
+        if not self._acquired:
             self.simulator.acquire()
             self._acquired = True
+
+    def _call(self, *request: Any, timeout_s: float | None = None) -> Any:
+        self.open()
         return self.simulator.call(*request, timeout_s=timeout_s or self.config.access_timeout_s)
 
     @contextlib.contextmanager

@@ -243,6 +243,9 @@ class MujocoWorld:
             self._rt_thread.join(timeout=2.0)
             self._rt_thread = None
 
+    def open(self) -> None:
+        """Nothing to start: this world lives in this process (``SimWorld.open`` starts one)."""
+
     def close(self) -> None:
         self.stop_realtime()
         self._close_renderers()
