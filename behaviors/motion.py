@@ -18,9 +18,11 @@ from py_trees.common import Access, Status
 
 from behaviors.grasp.behaviour import ACTIVE_KEY as GRASP_KEY  # the Grasp that holds the object
 from behaviors.grasp.behaviour import CANDIDATE_KEY, STAGE_KEY  # the Grasp tried; its stage
+from behaviors.grasp.ik import IKSolver, JointMove, plan_joint_move
 from behaviors.grasp.types import StageReport
 from behaviors.task import OBJECTS_KEY, TARGET_KEY
-from behaviors.work import fails_on_hardware_error, hardware_feedback
+from behaviors.work import BackgroundJob, fails_on_hardware_error, hardware_feedback
+from hardware.fr3 import HOME_Q, self_collision
 from hardware.interfaces import HardwareError, MotionStatus
 
 CLEAR_M = 0.02  # a TCP at most this far below the transit height is clear of the objects
@@ -93,7 +95,7 @@ class MoveArm(py_trees.behaviour.Behaviour):
     def __init__(self, name: str, target: str, speed_mps: float | None = None,
                  tolerance_m: float = 0.0, dz: float = 0.0, pose_key: str | None = None,
                  height_m: float | None = None, stage: str | None = None,
-                 touch_n: float | None = None) -> None:
+                 touch_n: float | None = None, joint_space: bool = False) -> None:
         super().__init__(name)
         if target not in TARGETS:
             raise ValueError(f"target must be one of {', '.join(TARGETS)}, not {target!r}")
@@ -108,6 +110,9 @@ class MoveArm(py_trees.behaviour.Behaviour):
             raise ValueError(f"touch_n must be a positive force in newtons, not {touch_n!r}")
         if touch_n is not None and target == "home":
             raise ValueError("touch_n guards a Cartesian move, not the joint move home")
+        if joint_space and (touch_n is not None or target == "home"):
+            raise ValueError("joint_space plans a pose target's move in joint space: not with "
+                             "touch_n (a guarded move is Cartesian) or target 'home'")
         self.touch_n = touch_n
         self.ft_start: np.ndarray | None = None  # the F/T force when a guarded move began
         self.ft_seen_s = -np.inf  # the stamp of the newest F/T sample read
@@ -115,6 +120,9 @@ class MoveArm(py_trees.behaviour.Behaviour):
         self.target, self.dz, self.pose_key = target, dz, pose_key
         self.height_m, self.stage = height_m, stage or None
         self.speed, self.joints = speed_mps, target == "home"
+        self.joint_space = joint_space
+        self._solver: IKSolver | None = None  # made in setup()
+        self.planning: BackgroundJob | None = None  # a joint-space plan being made
         # a held load sags an impedance-controlled arm a few millimetres below its target;
         # a motion that stopped that close counts as arrived
         self.tolerance_m = tolerance_m
@@ -190,9 +198,12 @@ class MoveArm(py_trees.behaviour.Behaviour):
 
     def setup(self, **kwargs) -> None:
         self.hal = kwargs["hal"]
+        if self.joint_space:
+            self._solver = IKSolver()
+            self_collision(np.asarray(HOME_Q))  # builds the collision model now, not mid-task
 
     def initialise(self) -> None:
-        self.started = False
+        self.started, self.planning = False, None
         self.skipped = self.touched = ""
         try:
             goal = self.goal()
@@ -209,6 +220,12 @@ class MoveArm(py_trees.behaviour.Behaviour):
                 self.ft_start, self.ft_seen_s = start.force.copy(), start.stamp_s
             if self.joints:
                 self.hal.arm.move_to_joints(goal, self.speed or 0.5)
+            elif self.joint_space:  # planned on the worker; update() sends it
+                self.planning = BackgroundJob(plan_joint_move, self._solver,
+                                              self.hal.arm.joint_state().position, goal,
+                                              self.hal.gripper.width())
+                self.feedback_message = "planning the way"
+                return
             else:
                 self.hal.arm.move_to_pose(goal, self.speed)
             self.started = True
@@ -217,9 +234,35 @@ class MoveArm(py_trees.behaviour.Behaviour):
             self._report(hardware_feedback(exc), fault=True)
             self.feedback_message = f"cannot start: {exc}"
 
+    def _send_planned(self) -> Status:
+        """The joint-space plan is in: send it (RUNNING), or FAILURE with why there is none."""
+        job, self.planning = self.planning, None
+        try:
+            plan = job.result()
+        except Exception as exc:  # noqa: BLE001 - the planner's error is the step's failure
+            plan = JointMove(False, reason=f"planning failed: {exc}")
+        if not plan.ok:
+            self._report(plan.reason)
+            self.feedback_message = f"no clear way: {plan.reason}"
+            return Status.FAILURE
+        self.hal.arm.move_to_joints(plan.q, 1.0, max_tcp_mps=self.speed)
+        self.started = True
+        self.feedback_message = "moving"
+        return Status.RUNNING
+
     def update(self) -> Status:
         if self.skipped:
             return Status.SUCCESS
+        if self.planning is not None:
+            if self.planning.done():
+                return self._send_planned()
+            if self.planning.overdue:
+                self.planning.cancel()
+                self.planning = None
+                self._report("planning the way timed out")
+                self.feedback_message = "planning the way timed out"
+                return Status.FAILURE
+            return Status.RUNNING
         if not self.started:
             return Status.FAILURE
         try:
@@ -275,6 +318,9 @@ class MoveArm(py_trees.behaviour.Behaviour):
         return True
 
     def terminate(self, new_status: Status) -> None:
+        if self.planning is not None:
+            self.planning.cancel()
+            self.planning = None
         if new_status == Status.INVALID and self.started and self.hal is not None:
             try:
                 if self.hal.arm.motion_progress().status == MotionStatus.RUNNING:

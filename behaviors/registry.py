@@ -362,7 +362,12 @@ SPECS = (
                            "changed by this many newtons from its value at the start"),
                      Param("stage", "string", None,
                            "the grasp attempt's stage this motion is: it reports the stage, "
-                           "and why it failed, on /grasp/stage")),
+                           "and why it failed, on /grasp/stage"),
+                     Param("joint_space", "bool", False,
+                           "plan the move in joint space: an IK posture whose straight joint "
+                           "path keeps the arm clear of itself and of the table, sent as a "
+                           "joint move capped at speed_mps (a Cartesian move leaves the "
+                           "posture on the way to the arm's own IK)")),
              extra_reads=lambda v: MoveArm.reads(v["target"], v["pose"])
              if v["target"] in TARGETS else (),
              extra_writes=lambda v: MoveArm.writes(v["stage"])),

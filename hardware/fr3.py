@@ -8,6 +8,7 @@ that need kinematics (IK for grasp reachability), so all of them agree on the ro
 from __future__ import annotations
 
 import functools
+import threading
 import tempfile
 import xml.etree.ElementTree as ET
 from importlib import resources
@@ -99,3 +100,54 @@ def joint_path_tcp_speed(start: np.ndarray, goal: np.ndarray, samples: int = 16)
                                             pin.ReferenceFrame.LOCAL_WORLD_ALIGNED)
         peak = max(peak, float(np.linalg.norm(jacobian[:3, :ARM_DOF] @ delta)))
     return peak
+
+
+SELF_CLEARANCE_M = 0.01  # how close two parts of the arm may come along a planned path
+_HAND_BODIES = ("hand", "left_finger", "right_finger")
+
+
+class _CollisionModel(threading.local):
+    """The arm's MuJoCo model, alone, for checking postures (one MjData per thread)."""
+
+    def __init__(self) -> None:
+        import mujoco
+
+        self.model = _arm_collision_model()
+        self.data = mujoco.MjData(self.model)
+
+
+@functools.lru_cache(maxsize=1)
+def _arm_collision_model():
+    import mujoco
+
+    model = mujoco.MjModel.from_xml_string(arm_mjcf())
+    model.geom_margin[:] = SELF_CLEARANCE_M  # report pairs this close, not only touching
+    return model
+
+
+_collision = None
+
+
+def self_collision(q: np.ndarray, gripper_width_m: float = GRIPPER_MAX_WIDTH_M) -> str | None:
+    """Which two parts of the arm come within ``SELF_CLEARANCE_M`` of each other at joint
+    angles ``q`` (seven; the hand open to ``gripper_width_m``), as "link5 and hand"; None
+    when none do. Neighbouring links, and the hand with its fingers, are not pairs."""
+    import mujoco
+
+    global _collision
+    if _collision is None:
+        _collision = _CollisionModel()
+    model, data = _collision.model, _collision.data
+    data.qpos[:ARM_DOF] = q
+    data.qpos[ARM_DOF:ARM_DOF + 2] = gripper_width_m / 2
+    mujoco.mj_kinematics(model, data)
+    mujoco.mj_collision(model, data)
+    for contact in data.contact[:data.ncon]:
+        if contact.dist >= SELF_CLEARANCE_M:  # convex-hull collision may report beyond it
+            continue
+        a, b = (mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_BODY, model.geom_bodyid[g])
+                for g in (contact.geom1, contact.geom2))
+        if a in _HAND_BODIES and b in _HAND_BODIES:
+            continue
+        return f"{a.removeprefix('fr3_')} and {b.removeprefix('fr3_')}"
+    return None

@@ -204,8 +204,10 @@ class Arm(Device):
         """Start a Cartesian motion of the TCP to ``pose``; ``speed_mps`` caps the TCP speed."""
 
     @abc.abstractmethod
-    def move_to_joints(self, q: np.ndarray, speed_scale: float = 0.5) -> None:
-        """Start a joint-space motion; ``speed_scale`` is a fraction of the joint speed limits."""
+    def move_to_joints(self, q: np.ndarray, speed_scale: float = 0.5,
+                       max_tcp_mps: float | None = None) -> None:
+        """Start a joint-space motion; ``speed_scale`` is a fraction of the joint speed limits,
+        and ``max_tcp_mps`` caps the TCP's speed along the way (as the safety cap does)."""
 
     @abc.abstractmethod
     def motion_progress(self) -> MotionProgress: ...

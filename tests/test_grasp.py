@@ -29,11 +29,12 @@ from behaviors.grasp.behaviour import (
     TOLERANCE_M,
     PlanGrasp,
 )
-from behaviors.grasp.ik import IKSolver
+from behaviors.grasp.ik import DIP_M, IKSolver, plan_joint_move
 from behaviors.grasp.naive import pca_normals_all_pairs, plan_grasps_naive
 from behaviors.grasp.types import GraspPlan
 from behaviors.perception.types import DetectedObject
 from behaviors.work import wait_for_background_work
+from hardware.fr3 import HOME_Q, self_collision
 from hardware.interfaces import MotionStatus
 from hardware.mujoco.scene import ObjectPlacement
 from trees import PRODUCT_TREE
@@ -615,3 +616,44 @@ def test_the_execute_grasp_tree_is_in_the_product_file_twice():
     assert retry.num_failures == 5
     assert {b.duration for b in built.iterate()
             if isinstance(b, py_trees.decorators.Timeout)} == {3.0}
+
+
+# ---------------------------------------------------------------- moves planned in joint space
+
+# The posture franky-sim's Cartesian IK drifted into while turning the hand for a second grasp
+# (bench putback, seed 6002): link 5 against the hand, 110 N on the wrist F/T.
+FOLDED_Q = (0.7375, 0.8404, -0.112, -2.0105, -2.2016, 0.6256, -0.3585)
+BEFORE_FOLDING_Q = (0.51, 0.64, 0.47, -1.69, -1.46, 1.07, 0.01)
+
+
+def test_self_collision_names_the_parts_that_meet():
+    assert self_collision(np.array(FOLDED_Q)) == "link5 and hand"
+    assert self_collision(np.array(HOME_Q)) is None
+    assert self_collision(np.array(BEFORE_FOLDING_Q)) is None
+
+
+def test_the_turn_that_folded_the_wrist_is_planned_clear_of_it():
+    ik = IKSolver()
+    start = np.array(BEFORE_FOLDING_Q)
+    goal = ik.forward(np.array(FOLDED_Q))
+    plan = plan_joint_move(ik, start, goal, 0.08)
+    assert plan.ok, plan.reason
+    assert np.linalg.norm(ik.forward(plan.q)[:3, 3] - goal[:3, 3]) < 0.0015
+    for s in np.linspace(0.0, 1.0, 41):
+        assert self_collision(start + s * (plan.q - start)) is None, s
+
+
+@pytest.mark.parametrize("yaw", [0.0, 1.5, 3.0, -1.0])
+def test_a_turn_of_the_hand_is_planned_clear_in_joint_space(yaw):
+    ik = IKSolver()
+    goal = np.eye(4)
+    goal[:3, :3] = rz(yaw) @ np.diag([1.0, -1.0, -1.0])
+    goal[:3, 3] = (0.52, 0.29, 0.30)
+    start = np.array(HOME_Q)
+    plan = plan_joint_move(ik, start, goal, 0.08)
+    assert plan.ok, plan.reason
+    assert np.linalg.norm(ik.forward(plan.q)[:3, 3] - goal[:3, 3]) < 0.0015
+    for s in np.linspace(0.0, 1.0, 41):  # finer than the planner checks
+        q = start + s * (plan.q - start)
+        assert self_collision(q) is None, s
+        assert ik.forward(q)[2, 3] > min(ik.forward(start)[2, 3], 0.30) - DIP_M - 1e-6

@@ -68,6 +68,65 @@ def grasp_box(hal):
     return yaw
 
 
+def run_move_arm(hal, behaviour, timeout_s: float):
+    """Tick ``behaviour`` every 20 ms of HAL time until it ends; the postures seen on the way."""
+    behaviour.setup(hal=hal)
+    postures, start = [], hal.now()
+    behaviour.tick_once()
+    while behaviour.status == Status.RUNNING and hal.now() - start < timeout_s:
+        hal.advance(0.02)
+        postures.append(hal.arm.joint_state().position)
+        behaviour.tick_once()
+    return postures
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_turn_of_the_hand_planned_in_joint_space_stays_clear_of_the_arm(make_hal, backend):
+    """MoveArm joint_space: the hand turns by 2.6 rad above the table as one joint move along
+    a path checked clear of the arm itself (a Cartesian move leaves the posture to the arm's
+    IK, and franky-sim's folded the wrist into link 5 on such a turn)."""
+    import py_trees
+
+    from app.runner import reset_blackboard
+    from behaviors.motion import MoveArm
+    from hardware.fr3 import self_collision
+
+    hal = make_hal(backend)
+    reset_blackboard()
+    assert move(hal, top_down(0.52, 0.29, 0.30, 0.2)).status == MotionStatus.REACHED
+    board = py_trees.blackboard.Client(name="test")
+    board.register_key(key="/test/pose", access=py_trees.common.Access.WRITE)
+    goal = top_down(0.52, 0.22, 0.30, 2.8)
+    board.set("/test/pose", goal)
+    turn = MoveArm("Turn", target="stored", pose_key="/test/pose", speed_mps=0.4,
+                   tolerance_m=0.01, joint_space=True)
+    postures = run_move_arm(hal, turn, 10.0)
+    assert turn.status == Status.SUCCESS, turn.feedback_message
+    assert np.linalg.norm(hal.arm.ee_pose()[:3, 3] - goal[:3, 3]) < 0.01
+    assert all(self_collision(q) is None for q in postures)
+    assert hal.ft_sensor.wrench().force_norm < 15.0  # the hand's own weight, no contact
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_a_pose_with_no_clear_joint_path_fails_the_move_and_says_why(make_hal, backend):
+    import py_trees
+
+    from app.runner import reset_blackboard
+    from behaviors.motion import MoveArm
+
+    hal = make_hal(backend)
+    reset_blackboard()
+    board = py_trees.blackboard.Client(name="test")
+    board.register_key(key="/test/pose", access=py_trees.common.Access.WRITE)
+    board.set("/test/pose", top_down(1.30, 0.0, 0.30))  # beyond the FR3's reach
+    before = hal.arm.ee_pose()
+    move_ = MoveArm("Out of reach", target="stored", pose_key="/test/pose", joint_space=True)
+    run_move_arm(hal, move_, 2.0)
+    assert move_.status == Status.FAILURE
+    assert move_.feedback_message == "no clear way: beyond the arm's reach"
+    assert np.linalg.norm(hal.arm.ee_pose()[:3, 3] - before[:3, 3]) < 0.002
+
+
 @pytest.mark.parametrize("backend", BACKENDS)
 def test_cartesian_motion_reaches_target_within_tolerance(make_hal, backend):
     hal = make_hal(backend)

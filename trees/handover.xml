@@ -68,7 +68,7 @@
                   <MoveArm name="Rise clear" target="rise" speed_mps="0.4" tolerance_m="0.03" height_m="0.3" stage="rise" />
                 </Timeout>
                 <Timeout name="Transit within 12 s" msec="12000">
-                  <MoveArm name="Above the pre-grasp" target="transit" speed_mps="0.4" tolerance_m="0.03" height_m="0.3" stage="transit" />
+                  <MoveArm name="Above the pre-grasp" target="transit" speed_mps="0.4" tolerance_m="0.03" height_m="0.3" stage="transit" joint_space="true" />
                 </Timeout>
                 <Timeout name="Pre-grasp within 12 s" msec="12000">
                   <MoveArm name="Pre-grasp" target="pregrasp" speed_mps="0.4" tolerance_m="0.01" stage="pregrasp" />
@@ -126,7 +126,7 @@
   <BehaviorTree ID="PutBack">
     <Sequence name="Put back">
       <MoveArm name="Rise to carry back" target="carry_height" tolerance_m="0.03" height_m="0.3" />
-      <MoveArm name="Over the spot" target="over_spot" tolerance_m="0.03" height_m="0.3" />
+      <MoveArm name="Over the spot" target="over_spot" tolerance_m="0.03" height_m="0.3" joint_space="true" />
       <MoveArm name="Above the spot" target="above_grasp" dz="0.1" tolerance_m="0.015" />
       <MoveArm name="Lower to the spot" target="above_grasp" dz="0.015" speed_mps="0.15" tolerance_m="0.015" />
       <MoveArm name="Set down" target="above_grasp" dz="-0.005" speed_mps="0.01" tolerance_m="0.015" touch_n="3" />
@@ -409,6 +409,7 @@
       <input_port name="height_m" type="double">rise, transit, lift_clear: the transit height; carry_height, over_spot: the least carrying height, m</input_port>
       <input_port name="touch_n" type="double">a guarded move: stop, as arrived, once the wrist F/T's force changed by this many newtons from its value at the start</input_port>
       <input_port name="stage" type="std::string">the grasp attempt's stage this motion is: it reports the stage, and why it failed, on /grasp/stage</input_port>
+      <input_port name="joint_space" type="bool" default="false">plan the move in joint space: an IK posture whose straight joint path keeps the arm clear of itself and of the table, sent as a joint move capped at speed_mps (a Cartesian move leaves the posture on the way to the arm's own IK)</input_port>
       <MetadataFields>
         <Metadata description="moves the arm to a named target and watches the motion (no motion when the target needs none)" />
       </MetadataFields>

@@ -21,6 +21,7 @@ from hardware.fr3 import (
     TCP_FRAME,
     TCP_OFFSET_M,
     fr3_model,
+    self_collision,
 )
 
 MAX_SHOULDER_TO_FLANGE_M = REACH_M + 0.045  # beyond this, no iteration is needed
@@ -117,3 +118,58 @@ class IKSolver:
 
     def reachable(self, pose: np.ndarray, q0: np.ndarray | None = None) -> bool:
         return self.solve(pose, q0).success
+
+
+@dataclass(frozen=True)
+class JointMove:
+    """A move planned in joint space: ``q`` when ``ok``, else ``reason``."""
+
+    ok: bool
+    q: np.ndarray | None = None
+    reason: str = ""
+
+
+PATH_STEP_RAD = 0.05  # the joint path is checked at least this finely
+DIP_M = 0.05  # how far the TCP may dip below the lower of its start and goal on the way
+
+
+def plan_joint_move(solver: IKSolver, q_now: np.ndarray, pose: np.ndarray,
+                    gripper_width_m: float, table_z: float = 0.0) -> JointMove:
+    """Joint angles for ``pose`` whose straight joint path from ``q_now`` keeps the arm clear
+    of itself (``fr3.self_collision``), its wrist links above the table and the TCP from
+    dipping on the way. The IK starts from the current posture and then from home, and the
+    first solution whose path is clear wins. A Cartesian move lets the arm's own IK pick the
+    posture on the way, and on a large turn of the hand franky-sim's IK (which has no
+    posture of its own to return to) folded the wrist into link 5 (110 N on the wrist F/T,
+    bench putback seed 6002)."""
+    q_now = np.asarray(q_now, dtype=float)
+    reasons = []
+    for seed in (q_now, np.asarray(HOME_Q)):
+        result = solver.solve(pose, q0=seed, table_z=table_z)
+        if not result.success:
+            reasons.append(result.reason)
+            continue
+        why = _path_problem(solver, q_now, result.q, gripper_width_m, table_z)
+        if why is None:
+            return JointMove(True, result.q)
+        reasons.append(why)
+    return JointMove(False, reason=reasons[0] if reasons[0] == reasons[-1]
+                     else f"{reasons[0]}; from home: {reasons[-1]}")
+
+
+def _path_problem(solver: IKSolver, start: np.ndarray, goal: np.ndarray,
+                  gripper_width_m: float, table_z: float) -> str | None:
+    lowest = min(solver.forward(start)[2, 3], solver.forward(goal)[2, 3]) - DIP_M
+    steps = max(2, int(np.ceil(np.max(np.abs(goal - start)) / PATH_STEP_RAD)))
+    for s in np.linspace(0.0, 1.0, steps + 1)[1:]:
+        q = start + s * (goal - start)
+        pair = self_collision(q, gripper_width_m)
+        if pair is not None:
+            return f"the arm would touch itself on the way ({pair})"
+        tcp_z = solver.forward(q)[2, 3]  # also places the joints below
+        wrist_z = min(solver.data.oMi[j].translation[2] for j in range(4, ARM_DOF + 1))
+        if wrist_z < table_z + solver.min_link_height_m:
+            return "the wrist would come down to the table on the way"
+        if tcp_z < lowest:
+            return f"the hand would dip to {tcp_z:.2f} m on the way"
+    return None

@@ -255,6 +255,7 @@ class _Motion:
     kind: str  # "pose" or "joints"
     target: np.ndarray
     speed: float  # m/s cap (pose) or speed scale (joints)
+    max_tcp_mps: float | None = None  # joints: the TCP's own cap along the way
     status: MotionStatus = MotionStatus.RUNNING
     message: str = ""
     position_error_m: float = 0.0
@@ -424,14 +425,17 @@ class FrankaArm(_FrankyDevice, Arm):
         speed = self.max_tcp_speed_mps if speed_mps is None else float(speed_mps)
         self._start(_Motion("pose", pose.copy(), speed))
 
-    def move_to_joints(self, q: np.ndarray, speed_scale: float = 0.5) -> None:
+    def move_to_joints(self, q: np.ndarray, speed_scale: float = 0.5,
+                       max_tcp_mps: float | None = None) -> None:
         q = np.asarray(q, dtype=float)
         if q.shape != (7,) or not np.all(np.isfinite(q)) or np.any(q < fr3.Q_MIN) \
                 or np.any(q > fr3.Q_MAX):
             raise CommandRejected("arm: joint target outside the FR3's joint limits")
         if not 0 < speed_scale <= 1:
             raise CommandRejected(f"arm: speed_scale must be in (0, 1], got {speed_scale}")
-        self._start(_Motion("joints", q.copy(), float(speed_scale)))
+        if max_tcp_mps is not None and not max_tcp_mps > 0:
+            raise CommandRejected(f"arm: max_tcp_mps must be positive, got {max_tcp_mps}")
+        self._start(_Motion("joints", q.copy(), float(speed_scale), max_tcp_mps=max_tcp_mps))
 
     def _franky_motion(self, m: _Motion, state: Any) -> Any:
         f = _franky()
@@ -444,9 +448,12 @@ class FrankaArm(_FrankyDevice, Arm):
             rate = float(np.min(fr3.DQ_MAX[travel > 1e-9] / travel[travel > 1e-9])) \
                 if np.any(travel > 1e-9) else 0.0
             peak_tcp = fr3.joint_path_tcp_speed(start, m.target) * rate
-            m.free_mps = peak_tcp * m.speed
-            factor = float(np.clip(cap / peak_tcp if m.free_mps > cap else m.speed, 1e-3, 1.0))
-            m.planned_mps = min(m.free_mps, cap)
+            own = m.max_tcp_mps or np.inf
+            m.free_mps = min(peak_tcp * m.speed, own)
+            limit = min(cap, own)
+            factor = float(np.clip(limit / peak_tcp if peak_tcp * m.speed > limit else m.speed,
+                                   1e-3, 1.0))
+            m.planned_mps = min(peak_tcp * m.speed, limit)
             return f.JointMotion(m.target.tolist(), f.ReferenceType.Absolute,
                                  relative_dynamics_factor=f.RelativeDynamicsFactor(
                                      factor, factor, factor))

@@ -103,7 +103,8 @@ class MujocoArm(_MujocoDevice, Arm):
         with self._access():
             self.world.move_to_pose(pose, speed_mps)
 
-    def move_to_joints(self, q: np.ndarray, speed_scale: float = 0.5) -> None:
+    def move_to_joints(self, q: np.ndarray, speed_scale: float = 0.5,
+                       max_tcp_mps: float | None = None) -> None:
         q = np.asarray(q, dtype=float)
         w = self.world
         lower = w.controller.lower
@@ -112,8 +113,10 @@ class MujocoArm(_MujocoDevice, Arm):
             raise CommandRejected("arm: joint target outside the joint limits")
         if not 0 < speed_scale <= 1:
             raise CommandRejected(f"arm: speed_scale must be in (0, 1], got {speed_scale}")
+        if max_tcp_mps is not None and not max_tcp_mps > 0:
+            raise CommandRejected(f"arm: max_tcp_mps must be positive, got {max_tcp_mps}")
         with self._access():
-            w.move_to_joints(q, speed_scale)
+            w.move_to_joints(q, speed_scale, max_tcp_mps)
 
     def motion_progress(self) -> MotionProgress:
         with self._access():

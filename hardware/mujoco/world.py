@@ -332,9 +332,11 @@ class MujocoWorld:
                                 self.config.max_tcp_speed_mps)
         self._start_motion()
 
-    def move_to_joints(self, q: np.ndarray, speed_scale: float) -> None:
+    def move_to_joints(self, q: np.ndarray, speed_scale: float,
+                       max_tcp_mps: float | None = None) -> None:
         self.path = JointPath(self.data.qpos[self.arm_qadr], q, JOINT_SPEED_RAD_S * speed_scale)
-        self.motion_speed = self.config.max_tcp_speed_mps
+        self.motion_speed = min(max_tcp_mps or self.config.max_tcp_speed_mps,
+                                self.config.max_tcp_speed_mps)
         self._start_motion()
 
     def _start_motion(self) -> None:
