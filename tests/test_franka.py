@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import socket
 import subprocess
 import sys
@@ -110,6 +111,8 @@ def test_franka_sim_profile_hw_check_reads_arm_hand_and_netft(tmp_path):
 
     hal = build_hal(load_profile(franka_sim_profile(tmp_path)))
     report = check_devices(hal)
+    # connecting franky left this thread ordinary (libfranka had raised it to SCHED_FIFO 99)
+    assert os.sched_getscheduler(0) == os.SCHED_OTHER
     hal.disconnect()
     assert report["arm"]["ok"] and report["gripper"]["ok"] and report["ft_sensor"]["ok"], report
     assert report["arm"]["readings"]["joint_positions_rad"][3] == pytest.approx(-2.3562, abs=1e-3)

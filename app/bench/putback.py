@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from app.bench import Result, percentile
+from app.bench import Result, on_own_address, percentile
 from app.bench.scenarios import PEOPLE, PHRASES, YES, _place
 from app.core import Run, open_hal, open_record, run_profile
 from app.errors import BadInput
@@ -116,11 +116,7 @@ def run_one(scenario: Scenario, profile_name: str, record_dir: Path,
     """One run; its outcome, the largest contact force, and the forces during put-back."""
     profile = load_profile(profile_name)
     if profile_name == "franka_sim":  # an address of its own: never meets another franky-sim
-        home = profile.devices["arm"]["host"]
-        for device in profile.devices.values():
-            for key, value in device.items():
-                if isinstance(value, str) and home in value:
-                    device[key] = value.replace(home, HOST[0])
+        on_own_address(profile, HOST[0])
     profile = run_profile(profile, scenario)[0]
     record = open_record(record_dir, scenario, scenario.seed, profile.name)
     forces: list[float] = []
@@ -151,6 +147,8 @@ HOST = [""]
 
 
 def _spin() -> None:
+    # an ordinary process: a child inherits its parent's scheduling, which must not be real time
+    os.sched_setscheduler(0, os.SCHED_OTHER, os.sched_param(0))
     while True:
         pass
 

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import math
+import os
 import socket
 import struct
 import threading
@@ -250,6 +251,21 @@ class _FrankyDevice:
 # ---------------------------------------------------------------- arm
 
 
+@contextlib.contextmanager
+def ordinary_scheduling() -> Iterator[None]:
+    """Keep the calling thread's scheduling across a franky call. libfranka raises the thread
+    that makes a Robot to SCHED_FIFO 99 (for its control loop; even with RealtimeConfig.Ignore
+    when it may), and every thread started from it later inherits that: our tick loop,
+    perception and the device monitors then preempted everything else on the machine,
+    franky-sim's own 1 kHz loop included. libfranka's control loop raises its own thread."""
+    policy, param = os.sched_getscheduler(0), os.sched_getparam(0)
+    try:
+        yield
+    finally:
+        if os.sched_getscheduler(0) != policy:
+            os.sched_setscheduler(0, policy, param)
+
+
 @dataclass
 class _Motion:
     kind: str  # "pose" or "joints"
@@ -334,8 +350,9 @@ class FrankaArm(_FrankyDevice, Arm):
         mode = (f.ControllerMode.CartesianImpedance if self.controller == "cartesian_impedance"
                 else f.ControllerMode.JointImpedance)
         rt = f.RealtimeConfig.Enforce if self.realtime else f.RealtimeConfig.Ignore
-        robot = f.Robot(self.host, relative_dynamics_factor=self.dynamics_factor,
-                        realtime_config=rt, controller_mode=mode)
+        with ordinary_scheduling():
+            robot = f.Robot(self.host, relative_dynamics_factor=self.dynamics_factor,
+                            realtime_config=rt, controller_mode=mode)
         if robot.has_errors and not robot.recover_from_errors():
             raise ConnectionFailed(f"arm: {self.host} reports errors that automatic recovery "
                                    f"cannot clear: {robot.state.current_errors}")
@@ -651,7 +668,8 @@ class FrankaGripper(_FrankyDevice, Gripper):
         self._op: tuple[str, Any] | None = None  # ("move" | "grasp", BoolFuture)
 
     def _open(self) -> Any:
-        gripper = _franky().Gripper(self.host)
+        with ordinary_scheduling():
+            gripper = _franky().Gripper(self.host)
         max_width = float(gripper.state.max_width)
         if max_width > 0:
             self.max_width_m = max_width
