@@ -102,6 +102,43 @@ def joint_path_tcp_speed(start: np.ndarray, goal: np.ndarray, samples: int = 16)
     return peak
 
 
+LINK_RADIUS_M = 0.09  # a capsule around each link's housing
+HAND_RADIUS_M = 0.10  # the hand is 0.2 m across its fingers' travel
+
+
+@functools.lru_cache(maxsize=1)
+def moving_mass_kg() -> float:
+    """The mass of everything that moves: links 1 to 7, the hand and its fingers."""
+    return float(sum(inertia.mass for inertia in fr3_model().inertias[1:]))
+
+
+@functools.lru_cache(maxsize=1)
+def _kinematics():
+    model = fr3_model()
+    return model, model.createData(), model.getFrameId("hand"), model.getFrameId(TCP_FRAME)
+
+
+def link_capsules(q: np.ndarray, held_radius_m: float = 0.0
+                  ) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    """The arm at joint angles ``q`` (seven) as capsules (ends in the base frame, radius):
+    base to joint 1, each joint to the next, joint 7 to the hand, the hand to the TCP, and a
+    held object (a ball of ``held_radius_m`` at the TCP) when there is one."""
+    import pinocchio as pin
+
+    model, data, hand, tcp = _kinematics()
+    fingers = np.full(model.nq - ARM_DOF, GRIPPER_MAX_WIDTH_M / 4)
+    pin.framesForwardKinematics(model, data, np.concatenate([np.asarray(q, float), fingers]))
+    joints = [np.zeros(3)] + [data.oMi[j].translation.copy() for j in range(1, ARM_DOF + 1)]
+    points = joints + [data.oMf[hand].translation.copy()]
+    capsules = [(a, b, LINK_RADIUS_M) for a, b in zip(points, points[1:])
+                if np.linalg.norm(b - a) > 1e-6]
+    tip = data.oMf[tcp].translation.copy()
+    capsules.append((points[-1], tip, HAND_RADIUS_M))
+    if held_radius_m > 0.0:
+        capsules.append((tip, tip, held_radius_m))
+    return capsules
+
+
 SELF_CLEARANCE_M = 0.01  # how close two parts of the arm may come along a planned path
 _HAND_BODIES = ("hand", "left_finger", "right_finger")
 

@@ -15,6 +15,7 @@ BENCHES = {
     "grasp": "app.bench.grasp",
     "tree": "app.bench.tree",
     "putback": "app.bench.putback",
+    "stopping": "app.bench.stopping",
 }
 
 
@@ -41,6 +42,16 @@ class Result:
 def machine() -> str:
     return (f"{os.cpu_count()} cores, {platform.machine()}, "
             f"Python {platform.python_version_tuple()[0]}.{platform.python_version_tuple()[1]}")
+
+
+def on_own_address(profile, host: str) -> None:
+    """Move a franka_sim profile's devices from its franky-sim address to ``host`` (a free
+    loopback address), so a bench's simulator never meets another one."""
+    home = profile.devices["arm"]["host"]
+    for device in profile.devices.values():
+        for key, value in device.items():
+            if isinstance(value, str) and home in value:
+                device[key] = value.replace(home, host)
 
 
 def percentile(values, q: float) -> float:
