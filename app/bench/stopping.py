@@ -18,7 +18,7 @@ import numpy as np
 from app.bench import Result, on_own_address
 from hardware.franka.sim import free_loopback_host
 from hardware.hal import build_hal
-from hardware.interfaces import MotionStatus
+from hardware.interfaces import HardwareError, MotionStatus
 from hardware.mujoco.human import HumanConfig
 from hardware.mujoco.scene import SceneSpec
 from hardware.profile import load_profile
@@ -132,7 +132,12 @@ def measure(profile_name: str) -> dict[str, list[dict]]:
 def run() -> Result:
     result = Result("stopping")
     for profile_name in ("sim", "franka_sim"):
-        for speed, stops in measure(profile_name).items():
+        try:
+            measured = measure(profile_name)
+        except HardwareError as exc:  # one line, and the other backend is still measured
+            print(f"stopping {profile_name}: not measured: {exc}", flush=True)
+            measured = {f"{speed:g}": [] for speed in SPEEDS_MPS}
+        for speed, stops in measured.items():
             key = f"{profile_name}_from_{speed}_mps"
             worst = (lambda k: round(max(s[k] for s in stops), 4)) if stops else (lambda k: None)
             result.figures[f"{key}_stops"] = len(stops)
