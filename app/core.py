@@ -110,6 +110,7 @@ class Run:
                        if estop_events or not e.get("estop")]
         self.outcome: dict | None = None
         self.max_force_n, self.min_distance_m = 0.0, None
+        self.said = len(getattr(hal.speech_out, "spoken", ()))  # sentences the person heard
         reset_blackboard()
         build = lambda: TreeRunner(load_tree(tree), hal, record, tick_period_s)  # noqa: E731
         self.runner = in_main_thread(build) if in_main_thread else build()
@@ -128,6 +129,7 @@ class Run:
         tick period of sim time."""
         self.apply_due_events()
         snap = self.runner.step(advance=advance)
+        self.person_hears()
         status = board().get("/safety/status")
         if status is not None:
             self.max_force_n = max(self.max_force_n, status.contact_force_n)
@@ -136,6 +138,15 @@ class Run:
                 self.min_distance_m = d if self.min_distance_m is None else min(
                     self.min_distance_m, d)
         return snap
+
+    def person_hears(self) -> None:
+        """A simulated person hears what the robot said since the last tick."""
+        spoken = getattr(self.hal.speech_out, "spoken", None)
+        if spoken is None or self.hal.world is None:
+            return
+        for text in spoken[self.said:]:
+            self.hal.world.human_hears(text)
+        self.said = len(spoken)
 
     def apply_due_events(self) -> None:
         hal = self.hal
@@ -211,6 +222,9 @@ class Run:
         if safety is not None and safety.stopped:
             claimed = "aborted"
             reason = reason or safety.reason
+        elif safety is not None and safety.gave_up:
+            claimed = "failed"
+            reason = reason or safety.gave_up
         elif claimed is None:
             claimed = "delivered" if self.runner.root.status.value == "SUCCESS" else "failed"
         obj = {"kind": target.kind, "color": target.color} if target is not None else None

@@ -73,7 +73,7 @@ class TreeRunner:
         self._flat: list[tuple] = []
         self._flatten(self.tree.root, 0)
         self.board = safety_board()
-        self.tree.setup(timeout=15.0, hal=hal)
+        self.tree.setup(timeout=15.0, hal=hal, tick_period_s=tick_period_s)
 
     @property
     def root(self) -> py_trees.behaviour.Behaviour:

@@ -6,10 +6,10 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Literal
+from typing import Annotated, Literal
 
 import numpy as np
-from pydantic import ConfigDict, ValidationInfo, field_validator, model_validator
+from pydantic import AfterValidator, ConfigDict, ValidationInfo, field_validator, model_validator
 
 from hardware.config import Config, ConfigError, Problem, Text, load_yaml, number, validate, vector
 from hardware.mujoco.human import HumanConfig
@@ -56,15 +56,36 @@ class Scene(Config):
         return self
 
 
+TABLE_FOOTPRINT = ((0.10, 1.00), (-0.65, 0.65))  # x, y (m): nobody stands inside it
+
+
+def outside_the_table(at: list[float]) -> list[float]:
+    (x0, x1), (y0, y1) = TABLE_FOOTPRINT
+    if x0 <= at[0] <= x1 and y0 <= at[1] <= y1:
+        raise ValueError(f"{at} is inside the table's footprint (x {x0:.2f}..{x1:.2f}, "
+                         f"y {y0:.2f}..{y1:.2f}): people stand at its far edge (x > {x1:.2f}) "
+                         f"or its sides (|y| > {y1:.2f})")
+    return at
+
+
+Standing = Annotated[vector(2, -3.0, 3.0), AfterValidator(outside_the_table)]
+
+
 class Person(Config):
-    position: vector(2, -3.0, 3.0)
-    """where the person stands (x, y) in the robot base frame"""
+    position: Standing
+    """where the person stands (x, y) in the robot base frame, outside the table's footprint"""
     takes_object: bool = True
     """false: the hand comes to the object but never pulls"""
     pull_force: number(2.0, 60.0) = 12.0
     """N: how hard the person pulls once holding"""
     reach_delay: number(0.0, 30.0) = 1.0
     """s: after the robot presents the object until the hand arrives"""
+    height: number(1.2, 2.2) = 1.75
+    """m: the standing height; shoulder, hip and head heights follow"""
+    reach: number(0.3, 1.0) = 0.65
+    """m from the shoulder to an object's middle the hand reaches for"""
+    steps_back_when_asked: bool = True
+    """steps back 0.3 m when the robot asks"""
 
 
 class Line(Config):
@@ -102,7 +123,7 @@ class Event(Config):
 
     at: number(0, why="sim seconds from the start")
     estop: Literal[True] | None = None
-    human_to: vector(2, -3.0, 3.0) | None = None
+    human_to: Standing | None = None
 
     @model_validator(mode="after")
     def _one_of(self):
@@ -158,7 +179,8 @@ class Scenario:
         for obj in self.objects:
             dx, dy = rng.uniform(-self.jitter, self.jitter, 2) if self.jitter else (0.0, 0.0)
             objects.append(ObjectPlacement(obj.kind, obj.color, obj.x + dx, obj.y + dy, obj.yaw))
-        return SceneSpec(objects=tuple(objects), human_xy=self.human.position)
+        return SceneSpec(objects=tuple(objects), human_xy=self.human.position,
+                         human_height_m=self.human.height_m)
 
     def audio_path(self, entry: dict) -> Path:
         return (self.path.parent / entry["audio"]).resolve()
@@ -175,7 +197,8 @@ def parse_scenario(raw: object, path: Path) -> Scenario:
     objects = tuple(ObjectPlacement(o.kind, o.color, o.at[0], o.at[1], o.yaw)
                     for o in data.scene.objects)
     h = data.human
-    human = HumanConfig(tuple(h.position), h.takes_object, h.pull_force, h.reach_delay)
+    human = HumanConfig(tuple(h.position), h.takes_object, h.pull_force, h.reach_delay,
+                        h.height, h.reach, h.steps_back_when_asked)
     events = sorted((e.model_dump(exclude_none=True) for e in data.events), key=lambda e: e["at"])
     expect = data.expect or Expect(outcome="delivered")
     return Scenario(path, data.name, data.seed, objects, data.scene.jitter, human,

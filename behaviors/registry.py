@@ -46,7 +46,12 @@ from behaviors.grasp.execute import (
 from behaviors.handover.behaviour import ComputeHandoverPose, HandOver, OpenGripper
 from behaviors.motion import TARGETS, MoveArm
 from behaviors.perception.behaviour import Perceive
-from behaviors.safety.behaviour import ContactForceLimit, EmergencyStop, SpeedAndSeparation
+from behaviors.safety.behaviour import (
+    ContactForceLimit,
+    EmergencyStop,
+    MakeWay,
+    SpeedAndSeparation,
+)
 from behaviors.task import CommitTarget, HoldingSomething, RelocateTarget
 
 
@@ -213,8 +218,6 @@ CANDIDATE_OUT = Key("candidate", "/grasp/candidate", "out", "Grasp", "the grasp 
 STAGE_DOC = "the attempt's stage, and why it failed"
 STAGE_IN = Key("stage", "/grasp/stage", "in", "StageReport", STAGE_DOC)
 STAGE_OUT = Key("stage", "/grasp/stage", "out", "StageReport", STAGE_DOC)
-PRESENTING = Key("presenting", "/safety/presenting", "in", "bool",
-                 "the arm presents an object: slow, not stopped, near the person")
 
 SPECS = (
     NodeSpec("EmergencyStop", EmergencyStop, "Condition",
@@ -227,8 +230,16 @@ SPECS = (
              "FAILURE (arm stopped) once the contact force exceeds the profile's limit",
              keys=(SAFETY_STATUS,)),
     NodeSpec("SpeedAndSeparation", SpeedAndSeparation, "Condition",
-             "caps the TCP speed by the person's distance (ISO/TS 15066); always SUCCESS",
-             keys=(PRESENTING, SAFETY_STATUS)),
+             "caps the TCP speed by ISO/TS 15066's separation from the person to every link; "
+             "always SUCCESS", keys=(SAFETY_STATUS,)),
+    NodeSpec("MakeWay", MakeWay, "Condition",
+             "asks the person to step back while they hold the arm's motion; FAILURE (task "
+             "failed, said why) once held for give_up_after_s",
+             params=(Param("ask_after_s", "double", 3.0, "seconds held before asking"),
+                     Param("ask_every_s", "double", 8.0, "seconds between asks"),
+                     Param("give_up_after_s", "double", 30.0, "seconds held in all before "
+                           "giving up")),
+             keys=(SAFETY_STATUS,)),
     NodeSpec("Perceive", Perceive, "Action",
              "takes a frame from the table camera and finds the objects on the table",
              params=(Param("timeout_s", "double", 5.0, "seconds to wait for the pipeline"),
@@ -372,14 +383,17 @@ SPECS = (
              if v["target"] in TARGETS else (),
              extra_writes=lambda v: MoveArm.writes(v["stage"])),
     NodeSpec("ComputeHandoverPose", ComputeHandoverPose, "Action",
-             "where to present the object: in front of the person, outside the intimate zone",
-             keys=(Key("pose", "/handover/pose", "out", "np.ndarray[4x4]"),)),
+             "where to present the object: within the person's comfortable reach, between "
+             "waist and chest, clear of their body",
+             keys=(Key("pose", "/handover/pose", "out", "np.ndarray[4x4]"),
+                   Key("grasp", "/grasp/active", "in", "Grasp", "the grasp that holds it"),
+                   Key("target", "/task/target", "in", "DetectedObject"))),
     NodeSpec("HandOver", HandOver, "Action",
              "presents the object and releases it only on the person's pull",
              params=(Param("take_timeout_s", "double", 10.0, "seconds to wait for the pull"),),
              keys=(Key("result", "/handover/result", "out", "HandoverResult"),
                    Key("outcome", "/task/outcome", "out", "str", "not_taken on a timeout"),
-                   Key("presenting", "/safety/presenting", "out", "bool"))),
+                   EXECUTION_IN)),
     NodeSpec("OpenGripper", OpenGripper, "Action", "opens the gripper"),
     NodeSpec("HoldingSomething", HoldingSomething, "Condition",
              "SUCCESS when the gripper holds an object"),
@@ -399,4 +413,4 @@ EXTERNAL_WRITERS = {
 }
 
 # The guard that must be the root's first child, in this order.
-SAFETY_GUARD = ("EmergencyStop", "ContactForceLimit", "SpeedAndSeparation")
+SAFETY_GUARD = ("EmergencyStop", "ContactForceLimit", "SpeedAndSeparation", "MakeWay")

@@ -115,13 +115,14 @@ class RGBDFrame:
 
 @dataclass(frozen=True)
 class HumanState:
-    """What the backend knows of the person: body and hand positions (m, base frame),
-    ``None`` where unknown."""
+    """What the backend knows of the person: body and hand positions (m, base frame) and their
+    standing height (m), ``None`` where unknown."""
 
     body_position: np.ndarray | None
     hand_position: np.ndarray | None
     hand_closed: bool
     stamp_s: float
+    height_m: float | None = None
 
     def distance_to(self, point: np.ndarray) -> float | None:
         """Horizontal distance (m) from the person's body to ``point``."""

@@ -6,9 +6,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, Literal
 
-from pydantic import ConfigDict, model_validator
+from pydantic import ConfigDict, Field, model_validator
 
 from hardware.config import Config, ConfigError, Problem, Text, load_yaml, number, validate
 from hardware.devices_config import Devices, is_placeholder
@@ -26,7 +26,8 @@ class World(Config):
 
 
 class Zones(Config):
-    """Speed and separation zones around the person (m)."""
+    """Zones around the person (m of separation): what the console shows and the dialogue
+    says. The arm's speed comes from ``separation`` (ISO/TS 15066), not from these."""
 
     intimate: number(0.1, 1.0)
     personal: number(0.2, 3.0)
@@ -39,13 +40,63 @@ class Zones(Config):
         return self
 
 
+class Stopping(Config):
+    """How this profile's arm stops, as ``handover bench stopping`` measured it: the arm's
+    reaction (from the speed cap falling to the first braking) and, from each speed, the
+    stopping time and distance (the worst of the repeats)."""
+
+    reaction_s: number(0.0, 1.0)
+    speeds_mps: list[number(0.01, 2.0)] = Field(min_length=1)
+    times_s: list[number(0.0, 5.0)] = Field(min_length=1)
+    distances_m: list[number(0.0, 2.0)] = Field(min_length=1)
+
+    @model_validator(mode="after")
+    def _one_per_speed(self):
+        if not len(self.speeds_mps) == len(self.times_s) == len(self.distances_m):
+            raise ValueError("speeds_mps, times_s and distances_m need one entry per speed")
+        if any(b <= a for a, b in zip(self.speeds_mps, self.speeds_mps[1:])):
+            raise Problem("must grow", "speeds_mps")
+        return self
+
+
+class Separation(Config):
+    """ISO/TS 15066 speed and separation monitoring: S_p = v_h (T_r + T_s) + v_r T_r + S_s +
+    C + Z_d + Z_r, with T_r the arm's reaction plus one tick."""
+
+    stopping: Stopping
+    person_speed_mps: number(0.5, 3.0, why="ISO 13855 walking speed is 1.6 m/s") = 1.6
+    """v_h, or the person's measured speed when that is higher"""
+    intrusion_m: number(0.0, 1.0) = 0.05
+    """C: how far a body part can reach in before it is seen"""
+    person_uncertainty_m: number(0.0, 1.0) = 0.05
+    """Z_d: the person tracker's position uncertainty"""
+    robot_uncertainty_m: number(0.0, 0.5) = 0.01
+    """Z_r: the arm's position uncertainty"""
+    person_height_m: number(1.0, 2.2) = 1.75
+    """the standing height assumed for the body regions when the tracker gives none"""
+    floor_z_m: number(-2.0, 0.0) = -0.75
+    """the floor's height in the arm's base frame"""
+    payload_kg: number(0.0, 3.0, why="the FR3 carries at most 3 kg") = 0.5
+    """the held object's mass that power and force limiting assumes"""
+
+
 class Safety(Config):
     max_tcp_speed_mps: number(0.01, 2.0, why="the FR3's Cartesian speed limit is 2 m/s")
     reduced_tcp_speed_mps: number(0.01, 0.25, why="ISO/TS 15066 reduced speed near a person")
-    """in the personal zone"""
+    """the cap of power and force limiting, and the speed while nobody is tracked"""
     max_contact_force_n: number(1, ISO_HAND_FORCE_N,
                                 why="the ISO/TS 15066 quasi-static limit for hands")
+    collaboration: list[Literal["ssm", "pfl"]] = Field(min_length=1)
+    """ISO/TS 15066 modes allowed near a person: ssm (keep S_p) and pfl (move on at a
+    contact-limited speed where ssm alone would stop)"""
+    separation: Separation
     zones_m: Zones
+
+    @model_validator(mode="after")
+    def _ssm_first(self):
+        if "ssm" not in self.collaboration:
+            raise Problem("must include ssm (pfl only adds to it)", "collaboration")
+        return self
 
     @model_validator(mode="after")
     def _reduced_below_max(self):
@@ -80,6 +131,12 @@ class SafetyLimits:
     intimate_m: float
     personal_m: float
     social_m: float
+    collaboration: tuple[str, ...] = ("ssm",)
+    separation: Separation | None = None
+
+    @property
+    def pfl(self) -> bool:
+        return "pfl" in self.collaboration
 
 
 @dataclass(frozen=True)
@@ -129,7 +186,8 @@ def load_profile(name_or_path: str) -> Profile:
     devices = {name: config.model_dump() for name, config in top.devices.configs().items()}
     s = top.safety
     safety = SafetyLimits(s.max_tcp_speed_mps, s.reduced_tcp_speed_mps, s.max_contact_force_n,
-                          s.zones_m.intimate, s.zones_m.personal, s.zones_m.social)
+                          s.zones_m.intimate, s.zones_m.personal, s.zones_m.social,
+                          tuple(dict.fromkeys(s.collaboration)), s.separation)
     placeholders = tuple((f"devices.{name}.{key}", value[1:-1].strip())
                          for name, fields in devices.items() for key, value in fields.items()
                          if is_placeholder(value))

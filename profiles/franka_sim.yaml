@@ -40,4 +40,12 @@ safety:
   max_tcp_speed_mps: 1.0
   reduced_tcp_speed_mps: 0.25
   max_contact_force_n: 60
+  collaboration: [ssm, pfl]   # pfl: near a person, contact-limited speed where ssm alone would stop
+  separation:                   # ISO/TS 15066 S_p; the zones below are only shown and said
+    person_uncertainty_m: 0.05
+    stopping:                   # measured here: handover bench stopping (franka_sim), worst of 3 stops per speed
+      reaction_s: 0.048
+      speeds_mps: [0.247, 0.495, 0.97]
+      times_s: [0.384, 0.426, 0.488]
+      distances_m: [0.0043, 0.0127, 0.0507]
   zones_m: {intimate: 0.45, personal: 1.2, social: 3.6}

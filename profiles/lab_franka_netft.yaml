@@ -46,4 +46,14 @@ safety:
   max_tcp_speed_mps: 0.5
   reduced_tcp_speed_mps: 0.25
   max_contact_force_n: 40
+  collaboration: [ssm]   # the conservative mode; add pfl once the force guard is checked on the arm
+  separation:                   # ISO/TS 15066 S_p; the zones below are only shown and said
+    person_uncertainty_m: 0.10
+    # franka_sim's stopping figures until your arm's are measured (handover bench stopping
+    # measures them the same way); a real FR3 with a payload stops later, not sooner
+    stopping:
+      reaction_s: 0.048
+      speeds_mps: [0.247, 0.495, 0.97]
+      times_s: [0.384, 0.426, 0.488]
+      distances_m: [0.0043, 0.0127, 0.0507]
   zones_m: {intimate: 0.45, personal: 1.2, social: 3.6}

@@ -16,6 +16,14 @@ devices:
   human: {backend: mujoco}
 safety:
   max_tcp_speed_mps: 1.0
-  reduced_tcp_speed_mps: 0.25   # in the personal zone (ISO/TS 15066 speed and separation)
+  reduced_tcp_speed_mps: 0.25   # near a person under pfl, and while nobody is tracked
   max_contact_force_n: 60       # at most 140 N, the quasi-static limit for hands
+  collaboration: [ssm, pfl]   # pfl: near a person, contact-limited speed where ssm alone would stop
+  separation:                   # ISO/TS 15066 S_p; the zones below are only shown and said
+    person_uncertainty_m: 0.05
+    stopping:                   # measured here: handover bench stopping (sim), worst of 3 stops per speed
+      reaction_s: 0.033
+      speeds_mps: [0.252, 0.497, 1.029]
+      times_s: [0.118, 0.179, 0.642]
+      distances_m: [0.0158, 0.0496, 0.1797]
   zones_m: {intimate: 0.45, personal: 1.2, social: 3.6}

@@ -13,7 +13,14 @@ from app.record import read_record
 from app.runner import board, reset_blackboard
 from app.scenario import load_scenario
 from app.scripted import run_scenario
-from behaviors.handover.pose import choose_handover_position
+from behaviors.handover.pose import (
+    CHEST,
+    COMFORTABLE_REACH_M,
+    PRESENT_Z_M,
+    WAIST,
+    choose_handover_position,
+    within_reach,
+)
 from behaviors.handover.release import PullDetector
 from behaviors.safety.behaviour import (
     apply_latch,
@@ -22,45 +29,115 @@ from behaviors.safety.behaviour import (
     latch_motion,
     press_estop,
 )
-from behaviors.safety.zones import Zone, allowed_speed
-from hardware.interfaces import CommandRejected, DeviceFault, MotionProgress, MotionStatus
+from behaviors.safety.separation import SeparationMonitor
+from behaviors.safety.ssm import TRUNK_RADIUS_M
+from behaviors.safety.zones import Zone
+from hardware.fr3 import HOME_Q, link_capsules
+from hardware.interfaces import (
+    CommandRejected,
+    DeviceFault,
+    HumanState,
+    MotionProgress,
+    MotionStatus,
+)
 from hardware.profile import load_profile
 
 LIMITS = load_profile("sim").safety
 
 
-@pytest.mark.parametrize("distance, zone, speed", [
-    (5.0, Zone.BEYOND, 1.0),
-    (3.6, Zone.BEYOND, 1.0),
-    (1.2, Zone.SOCIAL, 0.25),
-    (0.8, Zone.PERSONAL, 0.25),
-    (0.45, Zone.PERSONAL, 0.25),
-    (0.30, Zone.INTIMATE, 0.0),
-])
-def test_allowed_speed_falls_as_the_person_comes_closer(distance, zone, speed):
-    sep = allowed_speed(distance, LIMITS, presenting=False)
-    assert sep.zone == zone and sep.allowed_speed_mps == pytest.approx(speed)
+SSM_ONLY = dataclasses.replace(LIMITS, collaboration=("ssm",))
+TICK_S = 0.02
 
 
-def test_speed_grows_through_the_social_zone():
-    speeds = [allowed_speed(d, LIMITS, False).allowed_speed_mps for d in np.linspace(1.2, 3.6, 9)]
-    assert speeds == sorted(speeds) and speeds[0] == 0.25 and speeds[-1] == 1.0
+def person_at(x: float, y: float, hand=None, t: float = 0.0) -> HumanState:
+    return HumanState(np.array([x, y, 0.0]), None if hand is None else np.array(hand),
+                      False, t)
 
 
-def test_presenting_in_the_intimate_zone_is_slow_not_stopped():
-    sep = allowed_speed(0.3, LIMITS, presenting=True)
-    assert 0 < sep.allowed_speed_mps <= 0.1
+def guard_speed(human, limits=LIMITS, q=HOME_Q, holding=False):
+    return SeparationMonitor(limits, TICK_S).measure(human, q, holding)
 
 
-def test_nobody_tracked_means_reduced_speed():
-    assert allowed_speed(None, LIMITS, False).allowed_speed_mps == LIMITS.reduced_tcp_speed_mps
+def test_the_arm_slows_as_the_person_comes_closer_and_is_at_full_speed_far_away():
+    seps = [guard_speed(person_at(x, 0.05)) for x in (3.0, 2.2, 1.6, 1.2, 1.0)]
+    speeds = [s.allowed_speed_mps for s in seps]
+    assert speeds[0] == LIMITS.max_tcp_speed_mps and speeds == sorted(speeds, reverse=True)
+    assert all(s.mode == "ssm" and s.region == "chest" for s in seps)
+    # each speed keeps the separation at least S_p
+    assert all(s.protective_m <= s.distance_m + 1e-9 for s in seps)
+    assert [s.zone for s in seps[::2]] == [Zone.SOCIAL, Zone.PERSONAL, Zone.INTIMATE]
 
 
-def test_handover_position_keeps_out_of_the_intimate_zone():
-    for body in ([0.35, 0.75], [0.40, 0.45], [0.6, -0.7], [1.2, 0.0]):
-        p = choose_handover_position(np.array(body + [0.0]), LIMITS.intimate_m)
-        d = np.linalg.norm(p[:2] - np.array(body))
-        assert d >= LIMITS.intimate_m + 0.05 and d < 0.8, body
+def test_close_to_the_body_pfl_moves_on_at_the_contact_limited_speed_and_ssm_alone_stops():
+    near = person_at(0.75, 0.05)
+    pfl = guard_speed(near)
+    assert pfl.mode == "pfl" and pfl.allowed_speed_mps == LIMITS.reduced_tcp_speed_mps
+    ssm = guard_speed(near, SSM_ONLY)
+    assert ssm.allowed_speed_mps < 0.05 and ssm.mode in ("ssm", "stop")
+    touching = guard_speed(person_at(0.55, 0.05), SSM_ONLY)
+    assert touching.mode == "stop" and touching.allowed_speed_mps == 0.0
+    assert touching.zone == Zone.INTIMATE
+
+
+def test_a_walking_person_is_assumed_at_least_at_walking_speed_or_their_own():
+    """v_h is 1.6 m/s or the measured speed, whichever is higher: a person running at the
+    robot (3 m/s) lowers the speed further than one standing at the same spot."""
+    monitor = SeparationMonitor(SSM_ONLY, TICK_S)
+    monitor.measure(person_at(1.36, 0.05, t=0.0), HOME_Q, False)
+    running = monitor.measure(person_at(1.30, 0.05, t=0.02), HOME_Q, False)
+    standing = guard_speed(person_at(1.30, 0.05), SSM_ONLY)
+    assert running.allowed_speed_mps < standing.allowed_speed_mps
+
+
+def test_nobody_tracked_means_the_contact_limited_speed_or_a_stop_without_pfl():
+    lost = guard_speed(None)
+    assert lost.zone == Zone.UNKNOWN and 0 < lost.allowed_speed_mps <= LIMITS.reduced_tcp_speed_mps
+    assert guard_speed(None, SSM_ONLY).allowed_speed_mps == 0.0
+
+
+def test_never_a_contact_toward_the_head():
+    """The person leans over the arm: their head is what is closest, and no transient contact
+    is allowed there, so even with pfl the arm stops once S_p is not kept."""
+    tcp = link_capsules(np.array(HOME_Q))[-1][1]
+    # a person 1.2 m tall beside the TCP has their head at the hand's height
+    short = dataclasses.replace(LIMITS, separation=LIMITS.separation.model_copy(
+        update={"person_height_m": 1.2}))
+    sep = guard_speed(person_at(tcp[0] + 0.25, tcp[1]), short)
+    assert sep.region in ("skull and forehead", "neck") and sep.mode == "stop"
+    assert sep.allowed_speed_mps == 0.0
+
+
+FLOOR_Z = LIMITS.separation.floor_z_m
+SIDES = ([0.35, 0.75], [0.60, -0.75], [1.10, 0.0], [1.05, 0.70], [0.20, -0.80])
+
+
+@pytest.mark.parametrize("height", [1.50, 1.75, 1.95])
+def test_the_object_is_presented_between_waist_and_chest_within_comfortable_reach(height):
+    """On every side of the table and for short and tall people: the held object's middle
+    (here 0.05 m below the TCP) between waist and chest, within 0.6 m of the nearer
+    shoulder, and clear of the body by the clearance asked for."""
+    waist, chest = FLOOR_Z + WAIST * height, FLOOR_Z + CHEST * height
+    for body in SIDES:
+        shown = choose_handover_position(np.array(body + [0.0]), height, FLOOR_Z, 0.05, 0.20)
+        middle = shown.position - [0, 0, 0.05]
+        assert waist - 1e-9 <= middle[2] <= chest + 1e-9 or shown.position[2] in PRESENT_Z_M
+        assert shown.comfortable and shown.reach_m <= COMFORTABLE_REACH_M, (body, shown)
+        from_body = np.linalg.norm(shown.position[:2] - body)
+        assert from_body >= TRUNK_RADIUS_M + 0.20 - 1e-9, body
+        assert within_reach(np.array(body + [0.0]), middle, height, FLOOR_Z)
+
+
+def test_a_taller_person_is_presented_higher():
+    zs = [choose_handover_position(np.array([0.35, 0.75, 0.0]), h, FLOOR_Z, 0.05, 0.2)
+          .position[2] for h in (1.5, 1.75, 1.95)]
+    assert zs == sorted(zs) and zs[-1] - zs[0] > 0.08
+
+
+def test_under_ssm_alone_the_object_is_presented_farther_out():
+    body = np.array([0.35, 0.75, 0.0])
+    pfl = choose_handover_position(body, 1.75, FLOOR_Z, 0.05, 0.20).position
+    ssm = choose_handover_position(body, 1.75, FLOOR_Z, 0.05, 0.45).position
+    assert np.linalg.norm(ssm[:2] - body[:2]) > np.linalg.norm(pfl[:2] - body[:2]) + 0.2
 
 
 def samples(profile, t0=0.0, dt=0.001):
@@ -180,7 +257,9 @@ def test_a_person_out_of_reach_is_presented_to_within_the_arms_comfortable_reach
     from behaviors.handover.pose import MAX_PRESENT_RADIUS_M
 
     for body in ([1.08, 2.62], [1.2, -2.9], [3.0, 0.0]):
-        p = choose_handover_position(np.array(body + [0.0]), LIMITS.intimate_m)
+        shown = choose_handover_position(np.array(body + [0.0]), 1.75, FLOOR_Z, 0.05, 0.2)
+        p = shown.position
+        assert not shown.comfortable, body
         assert np.linalg.norm(p[:2]) <= MAX_PRESENT_RADIUS_M + 1e-9, body
         assert np.linalg.norm(p[:2]) > MAX_PRESENT_RADIUS_M - 0.05, body  # still toward them
         assert np.sign(p[1]) == np.sign(body[1]) or body[1] == 0, body

@@ -4,6 +4,7 @@ blackboard, and what really happened in the world."""
 from __future__ import annotations
 
 import copy
+import dataclasses
 from pathlib import Path
 
 import numpy as np
@@ -14,7 +15,7 @@ from conftest import SHARED
 from app.runner import TreeRunner, board, reset_blackboard
 from app.scenario import parse_scenario
 from app.scripted import scenario_profile
-from behaviors.safety.behaviour import press_estop
+from behaviors.safety.behaviour import ASK_AGAIN, ASK_TO_STEP_BACK, GIVE_UP, press_estop
 from hardware.hal import build_hal
 from hardware.interfaces import DeviceFault, MotionStatus
 from hardware.profile import load_profile
@@ -26,10 +27,13 @@ RED_CUP = yaml.safe_load((SHARED / "scenarios" / "delivered_red_cup.yaml").read_
 class Harness:
     """A scenario's world and the real tree, ticked one tick at a time."""
 
-    def __init__(self, data: dict) -> None:
+    def __init__(self, data: dict, collaboration: tuple[str, ...] | None = None) -> None:
         reset_blackboard()
         self.scenario = parse_scenario(data, Path("test.yaml"))
         profile = scenario_profile(load_profile("sim"), self.scenario)
+        if collaboration is not None:
+            profile = dataclasses.replace(profile, safety=dataclasses.replace(
+                profile.safety, collaboration=collaboration))
         self.hal = build_hal(profile, scene=self.scenario.scene(), human=self.scenario.human,
                              seed=self.scenario.seed)
         self.hal.lockstep = True
@@ -86,12 +90,12 @@ class Harness:
 def harness():
     made = []
 
-    def make(changes=None, **top):
+    def make(changes=None, collaboration=None, **top):
         data = copy.deepcopy(RED_CUP)
         data.update(top)
         if changes:
             changes(data)
-        h = Harness(data)
+        h = Harness(data, collaboration)
         made.append(h)
         return h
 
@@ -123,7 +127,6 @@ def test_happy_path_statuses_tick_by_tick(harness):
     h.until(lambda: h.status("Execute grasp") == "RUNNING")
     assert h.board("/task/target").label == "red cup"
     h.until(lambda: h.status("Hand over") == "RUNNING", 30)
-    assert h.board("/safety/presenting") is True
     assert h.hal.gripper.is_grasped()
     h.until(lambda: h.runner.done, 40)
     assert h.snap.root_status == "SUCCESS"
@@ -237,20 +240,69 @@ def test_contact_force_above_the_limit_stops_the_task(harness):
     assert h.hal.arm.ee_speed() < 0.01
 
 
-def test_person_in_the_intimate_zone_pauses_then_resumes(harness):
-    h = harness()
+def step_up_to_the_arm(h: Harness, side_m: float = 0.25) -> None:
     h.until(lambda: h.status("Carry to the person") == "RUNNING", 60)
     tcp = h.hal.arm.ee_pose()[:3, 3]
-    h.hal.world.walk_human_to((tcp[0] - 0.05, tcp[1] + 0.25))  # steps right up to the arm
+    h.hal.world.walk_human_to((tcp[0] - 0.05, tcp[1] + side_m))  # right beside the arm
+
+
+def short_reach(d: dict) -> None:
+    """A person who does not reach for the object the paused arm holds beside them."""
+    d["human"]["reach"] = 0.45
+    d["human"]["steps_back_when_asked"] = False
+
+
+def safety_events(h: Harness, kind: str) -> list[str]:
+    return [e.message for e in h.board("/safety/status").events if e.kind == kind]
+
+
+def test_under_ssm_alone_a_person_beside_the_arm_pauses_it_and_it_resumes(harness):
+    h = harness(short_reach, collaboration=("ssm",))
+    step_up_to_the_arm(h, side_m=0.40)
     h.until(lambda: "protective stop" in h.feedback("Speed and separation"), 3)
     h.hal.advance(0.5)
     h.tick()
     assert h.hal.arm.ee_speed() < 0.01
     assert h.status("Carry to the person") == "RUNNING"  # paused, not failed
+    h.until(lambda: "held by the person" in h.feedback("Ask, don't freeze"), 1)
     h.hal.world.walk_human_to((0.35, 0.75))  # steps back
     h.until(lambda: h.status("Carry to the person") == "SUCCESS", 20)
     h.until(lambda: h.runner.done, 40)
     assert h.snap.root_status == "SUCCESS"
+
+
+def test_with_pfl_a_person_beside_the_arm_slows_it_to_the_contact_limited_speed(harness):
+    h = harness()  # the sim profile allows ssm and pfl
+    step_up_to_the_arm(h)
+    h.until(lambda: "contact-limited" in h.feedback("Speed and separation"), 3)
+    speeds = []
+    for _ in range(25):
+        h.tick()
+        speeds.append(h.hal.arm.ee_speed())
+    assert max(speeds) <= h.hal.profile.safety.reduced_tcp_speed_mps + 0.03
+    assert h.board("/safety/status").separation.mode == "pfl"
+    h.until(lambda: h.runner.done, 40)
+    assert h.snap.root_status == "SUCCESS"
+
+
+def test_a_person_who_stays_in_the_way_is_asked_to_step_back_then_the_task_gives_up(harness):
+    """Ask, don't freeze: held 3 s, the robot asks; it asks again every 8 s; held 30 s, it
+    says it has stopped and the task fails with the reason. The motion was paused all that
+    time: its 12 s timeout never fired."""
+    h = harness(short_reach, collaboration=("ssm",))
+    step_up_to_the_arm(h, side_m=0.40)
+    h.until(lambda: "protective stop" in h.feedback("Speed and separation"), 3)
+    h.until(lambda: safety_events(h, "ask"), 4)
+    said = h.hal.speech_out.spoken
+    assert said[-1] == ASK_TO_STEP_BACK
+    h.until(lambda: h.runner.done, 35)
+    assert h.snap.root_status == "FAILURE"
+    assert h.ended("Ask, don't freeze") == "FAILURE"
+    assert h.ended("Carry to the person") != "FAILURE" or "timed out" not in \
+        h.last["Carry to the person"][1]
+    assert len(safety_events(h, "ask")) == 4  # at 3, 11, 19 and 27 s
+    assert said[-1] == GIVE_UP and ASK_AGAIN in said
+    assert "stayed too close for 30 s" in h.board("/safety/status").gave_up
 
 
 def freeze(device, name: str) -> None:

@@ -58,7 +58,8 @@ def test_the_product_tree_is_clean_and_runs_the_guard_first():
     guard, body = root.children
     assert guard.name == "Safety" and guard.memory is False
     assert [c.name for c in guard.children] == [
-        "Emergency stop clear", "Contact force within limit", "Speed and separation"]
+        "Emergency stop clear", "Contact force within limit", "Speed and separation",
+        "Ask, don't freeze"]
     assert isinstance(body, py_trees.composites.Selector) and body.memory is True
 
 
@@ -138,7 +139,7 @@ ROOT_END = '    </ReactiveSequence>\n  </BehaviorTree>\n  <BehaviorTree ID="Safe
       ROOT_END, ROOT_END.replace("ReactiveSequence", "Sequence", 1)),
      "guard", "the root is a Sequence"),
     (('<SpeedAndSeparation name="Speed and separation" />', ""), "guard",
-     "ReactiveSequence of EmergencyStop, ContactForceLimit, SpeedAndSeparation"),
+     "ReactiveSequence of EmergencyStop, ContactForceLimit, SpeedAndSeparation, MakeWay"),
 ], ids=["names", "memory", "ports", "guard-root", "guard-leaves"])
 def test_each_rule_finds_what_it_is_for(changes, rule, says):
     findings = check(parse(product_with(*changes)))
@@ -182,7 +183,7 @@ def test_checking_leaves_no_blackboard_clients_behind():
      ("port target: expected one of above_grasp, stored, home, rise, transit, pregrasp, grasp, "
       "backoff, withdraw, lift_clear, carry_height, over_spot, got 'garage'")),
     (PRODUCT.replace('<HandOver name="Hand over" />', '<HandOver name="Hand over" colour="red" />'),
-     "port colour: unknown port; HandOver's ports: take_timeout_s, result, outcome, presenting"),
+     "port colour: unknown port; HandOver's ports: take_timeout_s, result, outcome"),
     (PRODUCT.replace('<PlanGrasp name="Plan grasp" />',
                      '<PlanGrasp name="Plan grasp" target="{/task/other}" />'),
      "port target: the behaviour always uses {/task/target}"),

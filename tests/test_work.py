@@ -99,7 +99,7 @@ def dead_hal():
 
 
 # on an empty blackboard: nothing pressed; no attempt under way, so nothing to put down
-SUCCEED_WITHOUT_A_DEVICE = {"EmergencyStop", "NothingToPutDown"}
+SUCCEED_WITHOUT_A_DEVICE = {"EmergencyStop", "NothingToPutDown", "MakeWay"}
 CALL_A_DEVICE_FIRST = {"ContactForceLimit", "SpeedAndSeparation", "Perceive", "Listen", "Say",
                        "MoveArm", "ComputeHandoverPose", "HandOver", "OpenGripper",
                        "HoldingSomething"}
@@ -118,7 +118,7 @@ def test_no_behaviour_of_the_registry_lets_a_dead_device_escape_tick():
         given = {p.name: required[(spec.id, p.name)] for p in spec.params
                  if (spec.id, p.name) in required or p.default is REQUIRED}
         behaviour = spec.build(spec.id, given)
-        behaviour.setup(hal=dead_hal())
+        behaviour.setup(hal=dead_hal(), tick_period_s=0.02)
         deadline = time.monotonic() + 3.0  # HandOver first settles (wall clock: no sim here)
         behaviour.tick_once()
         while behaviour.status == Status.RUNNING and time.monotonic() < deadline:

@@ -12,8 +12,8 @@
 - ports: every required port is set (values are typed when read: a bad one makes the file
   unreadable instead);
 - guard: the root is a ReactiveSequence whose first child is the safety guard (a
-  ReactiveSequence of EmergencyStop, ContactForceLimit, SpeedAndSeparation), the task after it,
-  so the guard runs first on every tick.
+  ReactiveSequence of EmergencyStop, ContactForceLimit, SpeedAndSeparation, MakeWay), the task
+  after it, so the guard runs first on every tick.
 """
 
 from __future__ import annotations

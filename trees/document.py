@@ -79,7 +79,9 @@ class SimTimeout(py_trees.decorators.Timeout):
     with a simulated world), so that a lockstep run times out at the same tick whatever the
     CPU; ``time.monotonic`` without a HAL. Before it stops its child it tells each behaviour
     running under it that has an ``on_timeout(after_s)`` method (a step that reports why it
-    ended, such as a grasp stage); its feedback says after how long it fired."""
+    ended, such as a grasp stage); its feedback says after how long it fired. Time during which
+    the safety guard holds the arm for the person does not count (``/safety/status.held_s``).
+    """
 
     def __init__(self, name: str, child: py_trees.behaviour.Behaviour,
                  duration: float = 5.0) -> None:
@@ -94,11 +96,23 @@ class SimTimeout(py_trees.decorators.Timeout):
     def initialise(self) -> None:
         self.started = self.clock()
         self.finish_time = self.started + self.duration
+        self.held_s = self._held_s()
         self.feedback_message = ""
+
+    @staticmethod
+    def _held_s() -> float:
+        """How long the safety guard has held the arm for the person (``MakeWay``), 0 when
+        it does not."""
+        status = py_trees.blackboard.Blackboard.storage.get("/safety/status")
+        return getattr(status, "held_s", 0.0)
 
     def update(self) -> py_trees.common.Status:
         now = self.clock()
         running = self.decorated.status == py_trees.common.Status.RUNNING
+        held_s = self._held_s()
+        if held_s > self.held_s:  # a motion the person holds is paused, not late
+            self.finish_time += held_s - self.held_s
+        self.held_s = held_s
         if running and now > self.finish_time:
             after = now - self.started
             for b in self.decorated.iterate():

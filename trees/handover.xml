@@ -31,6 +31,7 @@
       <EmergencyStop name="Emergency stop clear" />
       <ContactForceLimit name="Contact force within limit" />
       <SpeedAndSeparation name="Speed and separation" />
+      <MakeWay name="Ask, don't freeze" />
     </ReactiveSequence>
   </BehaviorTree>
   <BehaviorTree ID="Dialogue">
@@ -165,10 +166,18 @@
       </MetadataFields>
     </Condition>
     <Condition ID="SpeedAndSeparation">
-      <input_port name="presenting" type="bool" default="{/safety/presenting}">the arm presents an object: slow, not stopped, near the person</input_port>
       <inout_port name="status" type="SafetyStatus" default="{/safety/status}">what the guard found, for the console</inout_port>
       <MetadataFields>
-        <Metadata description="caps the TCP speed by the person's distance (ISO/TS 15066); always SUCCESS" />
+        <Metadata description="caps the TCP speed by ISO/TS 15066's separation from the person to every link; always SUCCESS" />
+      </MetadataFields>
+    </Condition>
+    <Condition ID="MakeWay">
+      <input_port name="ask_after_s" type="double" default="3">seconds held before asking</input_port>
+      <input_port name="ask_every_s" type="double" default="8">seconds between asks</input_port>
+      <input_port name="give_up_after_s" type="double" default="30">seconds held in all before giving up</input_port>
+      <inout_port name="status" type="SafetyStatus" default="{/safety/status}">what the guard found, for the console</inout_port>
+      <MetadataFields>
+        <Metadata description="asks the person to step back while they hold the arm's motion; FAILURE (task failed, said why) once held for give_up_after_s" />
       </MetadataFields>
     </Condition>
     <Action ID="Perceive">
@@ -416,15 +425,17 @@
     </Action>
     <Action ID="ComputeHandoverPose">
       <output_port name="pose" type="np.ndarray[4x4]" default="{/handover/pose}" />
+      <input_port name="grasp" type="Grasp" default="{/grasp/active}">the grasp that holds it</input_port>
+      <input_port name="target" type="DetectedObject" default="{/task/target}" />
       <MetadataFields>
-        <Metadata description="where to present the object: in front of the person, outside the intimate zone" />
+        <Metadata description="where to present the object: within the person's comfortable reach, between waist and chest, clear of their body" />
       </MetadataFields>
     </Action>
     <Action ID="HandOver">
       <input_port name="take_timeout_s" type="double" default="10">seconds to wait for the pull</input_port>
       <output_port name="result" type="HandoverResult" default="{/handover/result}" />
       <output_port name="outcome" type="str" default="{/task/outcome}">not_taken on a timeout</output_port>
-      <output_port name="presenting" type="bool" default="{/safety/presenting}" />
+      <input_port name="execution" type="GraspExecution" default="{/grasp/execution}">the attempt under way and what its steps measured</input_port>
       <MetadataFields>
         <Metadata description="presents the object and releases it only on the person's pull" />
       </MetadataFields>

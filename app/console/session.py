@@ -25,6 +25,7 @@ from app.core import Run, open_hal, open_record, run_profile
 from app.record import RunRecord, jsonable
 from app.runner import TICK_PERIOD_S, BehaviourSnapshot, TickSnapshot, TreeRunner, board
 from app.scenario import Scenario
+from behaviors.safety.separation import SeparationMonitor
 from behaviors.safety.behaviour import (
     MOVING_MPS,
     arm_moving,
@@ -542,14 +543,12 @@ class Session:
             tm.stop_reason = status.reason
         if tm.distance_m is None and tm.tcp is not None:  # before the first tick
             human = read("human", hal.human.human_state)
-            if human is not None:
-                tm.distance_m = human.distance_to(tm.tcp)
-                if tm.distance_m is not None:
-                    from behaviors.safety.zones import allowed_speed
-
-                    sep = allowed_speed(tm.distance_m, hal.profile.safety, False)
-                    tm.zone, tm.allowed_speed_mps = sep.zone.value, sep.allowed_speed_mps
-                    tm.zone_reason = sep.reason
+            joints = read("arm", hal.arm.joint_state)
+            if human is not None and joints is not None:
+                monitor = SeparationMonitor(hal.profile.safety, self.tick_period_s)
+                sep = monitor.measure(human, joints.position, tm.grasped)
+                tm.distance_m, tm.zone = sep.distance_m, sep.zone.value
+                tm.allowed_speed_mps, tm.zone_reason = sep.allowed_speed_mps, sep.reason
         tm.estop = values.get("/safety/estop") or ""
         if self.speech_in is not None:
             tm.listening = self.speech_in.listening

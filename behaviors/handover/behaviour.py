@@ -9,15 +9,23 @@ import numpy as np
 import py_trees
 from py_trees.common import Access, Status
 
-from behaviors.handover.pose import choose_handover_position, within_reach
+from behaviors.grasp.behaviour import ACTIVE_KEY as GRASP_KEY
+from behaviors.grasp.behaviour import EXECUTION_KEY
+from behaviors.handover.pose import PFL_CLEARANCE_M, choose_handover_position, within_reach
+from behaviors.safety.separation import HELD_RADIUS_M, ssm_params
+from behaviors.safety.ssm import protective_distance
 from behaviors.handover.release import PullDetector
 from behaviors.work import fails_on_hardware_error
+from hardware.fr3 import LINK_RADIUS_M
 from hardware.interfaces import HardwareError
 
 HAND_NEAR_M = 0.30  # the person's hand at the object: within its size of the TCP
 TAKE_TIMEOUT_S = 10.0
 SETTLE_S = 0.3  # the arm settles before the held load is measured
 OPEN_WIDTH_M = 0.07
+COME_CLOSER = "Could you come a little closer? I can't reach you from here."
+MAX_REACH_M = 0.80  # from a person's shoulder: beyond it, nobody can take the object
+SSM_MARGIN_M = 0.05  # beyond S_p, so that the arm still moves (slowly) as it arrives
 
 
 @dataclass
@@ -39,17 +47,39 @@ def _top_down(position: np.ndarray, yaw: float) -> np.ndarray:
 
 @fails_on_hardware_error
 class ComputeHandoverPose(py_trees.behaviour.Behaviour):
-    """Writes ``/handover/pose``: in front of the person, outside their intimate zone, the
-    hand's current yaw kept so the object does not swing."""
+    """Writes ``/handover/pose``: where this person takes the object comfortably (``pose``):
+    the object's middle between their waist and chest, within their comfortable reach, the
+    arm clear of their body by what the profile's collaboration modes need (under ssm alone,
+    the protective separation distance of a standing arm); the hand's current yaw kept so the
+    object does not swing."""
 
     def __init__(self, name: str = "Compute handover pose") -> None:
         super().__init__(name)
         self.board = self.attach_blackboard_client(name=name)
         self.board.register_key("/handover/pose", access=Access.WRITE)
+        for key in (GRASP_KEY, "/task/target"):
+            self.board.register_key(key, access=Access.READ)
         self.hal = None
 
     def setup(self, **kwargs) -> None:
         self.hal = kwargs["hal"]
+        limits = self.hal.profile.safety
+        self.separation = limits.separation
+        if limits.pfl:
+            self.keep_m = PFL_CLEARANCE_M
+        else:  # the held object and the hand's housing outside S_p of a standing arm
+            standing = protective_distance(0.0, self.separation.person_speed_mps,
+                                           ssm_params(limits, kwargs["tick_period_s"]))
+            self.keep_m = standing + HELD_RADIUS_M + LINK_RADIUS_M + SSM_MARGIN_M
+
+    def _middle_below_tcp(self, tcp_z: float) -> float:
+        """How far the held object's middle hangs below the TCP: from the grasp that holds
+        it and the object's height as perceived (none known: the TCP's height now)."""
+        grasp = self.board.get(GRASP_KEY) if self.board.exists(GRASP_KEY) else None
+        target = self.board.get("/task/target") if self.board.exists("/task/target") else None
+        if grasp is None or target is None:
+            return 0.0
+        return float(grasp.pose[2, 3] - target.height_m / 2)
 
     def update(self) -> Status:
         try:
@@ -61,34 +91,45 @@ class ComputeHandoverPose(py_trees.behaviour.Behaviour):
         if human.body_position is None:
             self.feedback_message = "the person is not tracked"
             return Status.FAILURE
-        position = choose_handover_position(human.body_position,
-                                            self.hal.profile.safety.intimate_m)
+        height = human.height_m or self.separation.person_height_m
+        shown = choose_handover_position(human.body_position, height, self.separation.floor_z_m,
+                                         self._middle_below_tcp(current[2, 3]), self.keep_m)
+        position = shown.position
         yaw = float(np.arctan2(current[1, 0], current[0, 0]))
         pose = current.copy()
         pose[:3, 3] = position
         self.board.set("/handover/pose", pose)
         self.feedback_message = (f"present at ({position[0]:.2f}, {position[1]:.2f}, "
-                                 f"{position[2]:.2f}), yaw {np.degrees(yaw):.0f} deg")
+                                 f"{position[2]:.2f}), yaw {np.degrees(yaw):.0f} deg, "
+                                 f"{shown.reach_m:.2f} m from the shoulder"
+                                 + ("" if shown.comfortable else ": out of comfortable reach"))
         return Status.SUCCESS
 
 
 @fails_on_hardware_error
 class HandOver(py_trees.behaviour.Behaviour):
     """Present the held object and release it only when the F/T sensor shows the person
-    pulling (or taking the load over) while their hand is at the object. FAILURE with
-    ``/task/outcome = not_taken`` when nobody takes it within the timeout: the gripper stays
-    closed, so the tree can put the object back."""
+    pulling (or taking the load over) while their hand is at the object. The held load is
+    measured once the arm has settled; if it differs from what the object weighed after the
+    lift (``/grasp/execution``), the person took hold before the arm came to rest, and that is
+    their pull. FAILURE with ``/task/outcome = not_taken`` when nobody takes it within the
+    timeout: the gripper stays closed, so the tree can put the object back."""
 
     def __init__(self, name: str = "Hand over", take_timeout_s: float = TAKE_TIMEOUT_S) -> None:
         super().__init__(name)
         self.take_timeout_s = take_timeout_s
         self.board = self.attach_blackboard_client(name=name)
-        for key in ("/handover/result", "/task/outcome", "/safety/presenting"):
+        for key in ("/handover/result", "/task/outcome"):
             self.board.register_key(key, access=Access.WRITE)
+        self.board.register_key(EXECUTION_KEY, access=Access.READ)
         self.hal = None
 
     def setup(self, **kwargs) -> None:
         self.hal = kwargs["hal"]
+
+    def _weighed_n(self) -> float | None:
+        execution = self.board.get(EXECUTION_KEY) if self.board.exists(EXECUTION_KEY) else None
+        return getattr(execution, "weight_n", None)
 
     def initialise(self) -> None:
         self.started = self.hal.now()
@@ -97,7 +138,7 @@ class HandOver(py_trees.behaviour.Behaviour):
         self.times = np.zeros(0)
         self.forces = np.zeros((0, 3))
         self.crossing: float | None = None
-        self.board.set("/safety/presenting", True)
+        self.asked_closer = False
         self.feedback_message = "presenting the object"
 
     def update(self) -> Status:
@@ -107,6 +148,24 @@ class HandOver(py_trees.behaviour.Behaviour):
             self.feedback_message = f"device fault while presenting: {exc}"
             return Status.FAILURE
 
+    def _hand_near(self) -> bool:
+        human = self.hal.human.human_state()
+        tcp = self.hal.arm.ee_pose()[:3, 3]
+        return human.hand_position is None or \
+            float(np.linalg.norm(human.hand_position - tcp)) < HAND_NEAR_M
+
+    def _release(self, crossing: float, message: str) -> Status:
+        self.hal.gripper.open()
+        self.crossing, self.opened_at = crossing, self.hal.now()
+        self.phase = "releasing"
+        self.feedback_message = message
+        return Status.RUNNING
+
+    def _say(self, text: str) -> None:
+        speech = getattr(self.hal, "speech_out", None)
+        if speech is not None:
+            speech.say(text)
+
     def _update(self) -> Status:
         now = self.hal.now()
         ft = self.hal.ft_sensor
@@ -114,9 +173,15 @@ class HandOver(py_trees.behaviour.Behaviour):
             if now - self.started < SETTLE_S:
                 return Status.RUNNING
             times, forces = ft.history(now - 0.1)
-            self.detector = PullDetector(forces.mean(axis=0) if len(forces) else ft.wrench().force)
+            held = forces.mean(axis=0) if len(forces) else ft.wrench().force
+            self.detector = PullDetector(held)
             self.last_t = now
             self.phase = "waiting"
+            weighed = self._weighed_n()
+            if weighed is not None and abs(float(np.linalg.norm(held)) - weighed) > \
+                    self.detector.pull_threshold_n and self._hand_near():
+                return self._release(now, f"you took hold of it already ({np.linalg.norm(held):.1f} N, "
+                                          f"it weighs {weighed:.1f} N): letting go")
         if self.phase == "waiting":
             times, forces = ft.history(self.last_t)
             if len(times):
@@ -129,19 +194,20 @@ class HandOver(py_trees.behaviour.Behaviour):
                 np.linalg.norm(human.hand_position - tcp) < HAND_NEAR_M
             crossing = self.detector.first_crossing(self.times, self.forces)
             if crossing is not None and hand_near:
-                self.hal.gripper.open()
-                self.crossing = crossing
-                self.opened_at = now
-                self.phase = "releasing"
-                self.feedback_message = "you are pulling: letting go"
-                return Status.RUNNING
+                return self._release(crossing, "you are pulling: letting go")
             if now - self.started > self.take_timeout_s:
                 self.board.set("/handover/result", HandoverResult(False, reason="not taken"))
                 self.board.set("/task/outcome", "not_taken")
                 self.feedback_message = f"nobody took it within {self.take_timeout_s:.0f} s"
                 return Status.FAILURE
-            if human.body_position is not None and not within_reach(human.body_position, tcp):
-                self.feedback_message = "waiting for you to come closer"
+            height = human.height_m or self.hal.profile.safety.separation.person_height_m
+            floor = self.hal.profile.safety.separation.floor_z_m
+            if human.body_position is not None and not within_reach(
+                    human.body_position, tcp, height, floor, MAX_REACH_M):
+                if not self.asked_closer:
+                    self.asked_closer = True
+                    self._say(COME_CLOSER)
+                self.feedback_message = "out of your reach: asked you to come closer"
             elif hand_near:
                 self.feedback_message = "your hand is here: take it"
             else:
@@ -156,9 +222,6 @@ class HandOver(py_trees.behaviour.Behaviour):
             return Status.SUCCESS
         self.feedback_message = "opening"
         return Status.RUNNING
-
-    def terminate(self, new_status: Status) -> None:
-        self.board.set("/safety/presenting", False)
 
 
 @fails_on_hardware_error

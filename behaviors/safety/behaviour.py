@@ -10,7 +10,8 @@ import numpy as np
 import py_trees
 from py_trees.common import Access, Status
 
-from behaviors.safety.zones import Separation, allowed_speed
+from behaviors.safety.separation import SeparationMonitor
+from behaviors.safety.zones import Separation
 from behaviors.work import fails_on_hardware_error
 from hardware.interfaces import CommandRejected, HardwareError, MotionStatus
 
@@ -32,6 +33,8 @@ class SafetyStatus:
     external_force_n: float = 0.0  # the arm's external wrench estimate
     stopped: bool = False
     reason: str = ""
+    held_s: float = 0.0  # how long the person has held the arm's motion (a protective stop)
+    gave_up: str = ""  # why the task gave up waiting for the person to make way
     events: list[SafetyEvent] = field(default_factory=list)
 
 
@@ -45,9 +48,9 @@ def _board(name: str, keys: dict[str, Access]) -> py_trees.blackboard.Client:
 def safety_board() -> py_trees.blackboard.Client:
     """The keys the safety layer shares with the task, the console and the runner."""
     board = _board("safety", {k: Access.WRITE for k in (
-        "/safety/estop", "/safety/stop_requested", "/safety/status", "/safety/presenting")})
+        "/safety/estop", "/safety/stop_requested", "/safety/status")})
     for key, default in (("/safety/estop", ""), ("/safety/stop_requested", False),
-                         ("/safety/presenting", False), ("/safety/status", SafetyStatus())):
+                         ("/safety/status", SafetyStatus())):
         if not board.exists(key):
             board.set(key, default)
     return board
@@ -262,8 +265,11 @@ class ContactForceLimit(py_trees.behaviour.Behaviour):
 
 @fails_on_hardware_error
 class SpeedAndSeparation(py_trees.behaviour.Behaviour):
-    """Caps the arm's TCP speed by the person's distance to the TCP (always SUCCESS: a
-    protective stop pauses the motion, which resumes when the person steps back)."""
+    """Caps the arm's TCP speed by ISO/TS 15066 (``SeparationMonitor``): the fastest speed
+    that keeps the protective separation distance from the person to every link and the
+    held object, or power and force limiting's contact-limited speed where the profile
+    allows it. Always SUCCESS: a protective stop pauses the motion, which resumes when the
+    person steps back."""
 
     def __init__(self, name: str = "Speed and separation") -> None:
         super().__init__(name)
@@ -273,23 +279,22 @@ class SpeedAndSeparation(py_trees.behaviour.Behaviour):
 
     def setup(self, **kwargs) -> None:
         self.hal = kwargs["hal"]
-        self.limits = self.hal.profile.safety
+        self.monitor = SeparationMonitor(self.hal.profile.safety, kwargs["tick_period_s"])
 
     def update(self) -> Status:
         try:
             human = self.hal.human.human_state()
-            tcp = self.hal.arm.ee_pose()[:3, 3]
+            q = self.hal.arm.joint_state().position
+            holding = self.hal.gripper.is_grasped()
         except HardwareError as exc:  # nobody tracked: treat as close by
-            human, tcp = None, None
+            human, q, holding = None, None, True
             self.feedback_message = f"person sensing lost: {exc}"
-        distance = None
-        if human is not None and human.body_position is not None:
-            distance = float(np.linalg.norm(human.body_position[:2] - tcp[:2]))
-        sep = allowed_speed(distance, self.limits, bool(self.board.get("/safety/presenting")))
+        sep = self.monitor.measure(human, q, holding)
         status = self.board.get("/safety/status")
         if status.separation is None or status.separation.zone != sep.zone:
             _log(self.board, self.hal, "zone", f"{sep.zone.value} zone "
-                 f"({'?' if distance is None else f'{distance:.2f} m'}): {sep.reason}")
+                 f"({'?' if sep.distance_m is None else f'{sep.distance_m:.2f} m'}): "
+                 f"{sep.reason}")
         status.separation = sep
         if self.applied is None or abs(self.applied - sep.allowed_speed_mps) > 1e-6:
             try:
@@ -299,8 +304,77 @@ class SpeedAndSeparation(py_trees.behaviour.Behaviour):
                 self.feedback_message = f"cannot cap the arm's speed: {exc}"
                 return Status.FAILURE
         if human is not None:
-            self.feedback_message = sep.reason + (f", {distance:.2f} m" if distance else "")
+            self.feedback_message = sep.reason
         return Status.SUCCESS
+
+
+ASK_TO_STEP_BACK = "Could you step back a little? You are too close for me to move my arm."
+ASK_AGAIN = "I still can't move while you are this close. Could you step back, please?"
+GIVE_UP = "You are still too close for me to move, so I have stopped and won't go on."
+
+
+@fails_on_hardware_error
+class MakeWay(py_trees.behaviour.Behaviour):
+    """Ask, don't freeze. While the guard holds a motion because the person is too close (the
+    speed cap is 0 and the arm has a motion under way), time runs on ``/safety/status.held_s``
+    (timeouts in the tree do not count it: a held motion is paused, not failed). After
+    ``ask_after_s`` the robot asks the person to step back, again every ``ask_every_s``; held
+    for ``give_up_after_s`` in all, it says so and fails the task (outcome ``failed``, the
+    reason in the record). SUCCESS otherwise."""
+
+    def __init__(self, name: str = "Ask, don't freeze", ask_after_s: float = 3.0,
+                 ask_every_s: float = 8.0, give_up_after_s: float = 30.0) -> None:
+        super().__init__(name)
+        self.ask_after_s, self.ask_every_s = ask_after_s, ask_every_s
+        self.give_up_after_s = give_up_after_s
+        self.board = safety_board()
+        self.hal = None
+        self.last_t: float | None = None
+        self.asked_at: float | None = None
+        self.asks = 0
+
+    def setup(self, **kwargs) -> None:
+        self.hal = kwargs["hal"]
+
+    def update(self) -> Status:
+        status = self.board.get("/safety/status")
+        if status.gave_up:
+            self.feedback_message = status.gave_up
+            return Status.FAILURE
+        now = self.hal.now()
+        dt = 0.0 if self.last_t is None else now - self.last_t
+        self.last_t = now
+        sep = status.separation
+        held = sep is not None and sep.allowed_speed_mps <= 0.0 and \
+            self.hal.arm.motion_progress().status == MotionStatus.RUNNING
+        if not held:
+            status.held_s, self.asked_at, self.asks = 0.0, None, 0
+            self.feedback_message = "the way is clear"
+            return Status.SUCCESS
+        status.held_s += dt
+        if status.held_s >= self.give_up_after_s:
+            status.gave_up = (f"the person stayed too close for {status.held_s:.0f} s after "
+                              f"being asked {self.asks} times to step back")
+            self._say(GIVE_UP, "gave_up", status.gave_up)
+            self.feedback_message = status.gave_up
+            return Status.FAILURE
+        due = self.asked_at is None and status.held_s >= self.ask_after_s or \
+            self.asked_at is not None and now - self.asked_at >= self.ask_every_s
+        if due:
+            self.asked_at, self.asks = now, self.asks + 1
+            self._say(ASK_TO_STEP_BACK if self.asks == 1 else ASK_AGAIN, "ask",
+                      f"held {status.held_s:.1f} s by the person ({sep.reason})")
+        self.feedback_message = f"held by the person for {status.held_s:.1f} s"
+        return Status.SUCCESS
+
+    def _say(self, text: str, kind: str, why: str) -> None:
+        _log(self.board, self.hal, kind, f'{why}: said "{text}"')
+        speech = getattr(self.hal, "speech_out", None)
+        if speech is not None:
+            try:
+                speech.say(text)
+            except HardwareError as exc:
+                _log(self.board, self.hal, "device_fault", f"could not say it: {exc}")
 
 
 def _log(board, hal, kind: str, message: str) -> None:

@@ -1,5 +1,6 @@
-"""Speed and separation monitoring after ISO/TS 15066: the TCP speed the arm may have for a
-given separation from the person. No py_trees here: the guard behaviour calls it."""
+"""The zones around the person: what the console shows and the dialogue says about how close
+the person is. They are not the stop rule: the arm's speed comes from ISO/TS 15066's
+protective separation distance (behaviors/safety/ssm.py, applied by the guard)."""
 
 from __future__ import annotations
 
@@ -8,12 +9,9 @@ from dataclasses import dataclass
 from typing import Protocol
 
 
-class SeparationLimits(Protocol):
-    """What the monitor needs of a profile's safety limits (``hardware.profile.SafetyLimits``
-    has it; this module depends on no layer)."""
+class ZoneLimits(Protocol):
+    """The zone edges of a profile (``hardware.profile.SafetyLimits`` has them)."""
 
-    max_tcp_speed_mps: float
-    reduced_tcp_speed_mps: float
     intimate_m: float
     personal_m: float
     social_m: float
@@ -27,32 +25,28 @@ class Zone(str, enum.Enum):
     UNKNOWN = "unknown"
 
 
+def zone_of(distance_m: float | None, limits: ZoneLimits) -> Zone:
+    if distance_m is None:
+        return Zone.UNKNOWN
+    if distance_m >= limits.social_m:
+        return Zone.BEYOND
+    if distance_m >= limits.personal_m:
+        return Zone.SOCIAL
+    if distance_m >= limits.intimate_m:
+        return Zone.PERSONAL
+    return Zone.INTIMATE
+
+
 @dataclass(frozen=True)
 class Separation:
+    """The guard's view of the person on one tick: the zone they are in, the smallest gap
+    between them and the arm (any link, the held object), the speed the arm may have and the
+    rule that gave it (``mode``: ssm, pfl or stop), the body region nearest the arm and S_p."""
+
     zone: Zone
     distance_m: float | None
     allowed_speed_mps: float
     reason: str
-
-
-def allowed_speed(distance_m: float | None, limits: SeparationLimits,
-                  presenting: bool) -> Separation:
-    """Full speed beyond the social zone, falling linearly to the reduced speed at the edge of
-    the personal zone, reduced speed in it, and a protective stop (0) in the intimate zone
-    unless the arm is presenting an object for the person to take."""
-    full, reduced = limits.max_tcp_speed_mps, limits.reduced_tcp_speed_mps
-    if distance_m is None:  # nobody seen: a person may be anywhere, so stay slow
-        return Separation(Zone.UNKNOWN, None, reduced, "person not tracked: reduced speed")
-    d = distance_m
-    if d >= limits.social_m:
-        return Separation(Zone.BEYOND, d, full, "full speed")
-    if d >= limits.personal_m:
-        u = (d - limits.personal_m) / (limits.social_m - limits.personal_m)
-        v = reduced + u * (full - reduced)
-        return Separation(Zone.SOCIAL, d, v, f"social zone: {v:.2f} m/s")
-    if d >= limits.intimate_m:
-        return Separation(Zone.PERSONAL, d, reduced, f"personal zone: {reduced:.2f} m/s")
-    if presenting:
-        return Separation(Zone.INTIMATE, d, min(reduced, 0.1),
-                          "intimate zone while presenting: 0.10 m/s")
-    return Separation(Zone.INTIMATE, d, 0.0, "intimate zone: protective stop")
+    mode: str = "ssm"
+    region: str | None = None
+    protective_m: float | None = None

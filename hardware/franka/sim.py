@@ -359,5 +359,8 @@ class SimWorld:
     def walk_human_to(self, xy: tuple[float, float]) -> None:
         self._call("walk_human_to", tuple(xy))
 
+    def human_hears(self, text: str) -> None:
+        self._call("human_hears", text)
+
     def object_truth(self) -> list[dict]:
         return self._call("object_truth")

@@ -185,6 +185,8 @@ class Link:
                 result = w.human_snapshot()
             elif op == "walk_human_to":
                 result = w.walk_human_to(tuple(args[0]))
+            elif op == "human_hears":
+                result = w.human_hears(args[0])
             elif op == "object_truth":
                 result = w.object_truth()
             else:

@@ -1,9 +1,12 @@
-"""The simulated person: stands where the scenario says, walks when told, and takes an object
-the robot presents: after ``reach_delay_s`` the hand reaches for it, closes and pulls with up
-to ``pull_force_n`` (or never closes, when ``takes_object`` is false).
+"""The simulated person: stands where the scenario says, walks when told, steps back when the
+robot asks them to, and takes an object the robot presents: one held still within their reach
+(``reach_m`` from the nearer shoulder), between their hip and head and clear above the table.
+After ``reach_delay_s`` the hand reaches for it, closes and pulls with up to ``pull_force_n``
+(or never closes, when ``takes_object`` is false).
 
 The person only looks at what a person could see (the object's position and whether it is
-held still, up in the air, within reach); it never reads the robot's internal state.
+held still, up in the air, within reach) and hears what the robot says; it never reads the
+robot's internal state.
 """
 
 from __future__ import annotations
@@ -13,7 +16,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-REACH_M = 0.80  # how far from the body the person's hand can reach
+FLOOR_Z_M = -0.75  # the floor, below the table top (z = 0)
+SHOULDER_HEIGHT, SHOULDER_OUT_M, HIP_HEIGHT = 0.82, 0.19, 0.50  # of the height; m; of it
+ABOVE_TABLE_M = 0.2  # an object lifted less than this (to be weighed) is not offered yet
+STEP_BACK_M = 0.3
 HAND_SPEED_MPS = 0.6
 WALK_SPEED_MPS = 1.0
 STILL_SPEED_MPS = 0.08  # a held object sways a little; a moving arm is faster than this
@@ -22,6 +28,7 @@ GRIP_STIFFNESS_N_PER_M = 600.0
 GRIP_DAMPING = 25.0
 PULL_BACK_M = 0.25
 PULL_SPEED_MPS = 0.15
+FREE_M = 0.05  # the held object this close to the pulled-back hand: it came free
 
 
 @dataclass(frozen=True)
@@ -30,6 +37,9 @@ class HumanConfig:
     takes_object: bool = True
     pull_force_n: float = 12.0
     reach_delay_s: float = 1.0
+    height_m: float = 1.75
+    reach_m: float = 0.65  # from the shoulder to an object's middle the hand reaches for
+    steps_back_when_asked: bool = True
 
 
 class Phase(str, enum.Enum):
@@ -51,6 +61,7 @@ class SimulatedHuman:
         self._still_since: float | None = None
         self._seen_at = 0.0
         self._pull_origin: np.ndarray | None = None
+        self._pulled_back = False
 
     def facing(self) -> np.ndarray:
         f = -self.body[:2] / max(np.linalg.norm(self.body[:2]), 1e-6)
@@ -59,8 +70,35 @@ class SimulatedHuman:
     def rest_hand_position(self) -> np.ndarray:
         return self.body + 0.22 * self.facing() + np.array([0.0, 0.0, 0.05])
 
+    def carry_position(self) -> np.ndarray:
+        """Where the hand holds a taken object: in front of the chest."""
+        return self.body + 0.25 * self.facing() + np.array([0.0, 0.0, 0.3])
+
     def walk_to(self, xy: tuple[float, float]) -> None:
         self.walk_target = np.array([xy[0], xy[1], 0.0])
+
+    def hear(self, text: str) -> None:
+        """The robot said ``text``: a person asked to step back does (if this one does)."""
+        if "step back" in text.lower():
+            self.step_back()
+
+    def step_back(self) -> bool:
+        """Step ``STEP_BACK_M`` away from the robot (if this person does when asked)."""
+        if not self.config.steps_back_when_asked:
+            return False
+        away = self.body[:2] / max(float(np.linalg.norm(self.body[:2])), 1e-6)
+        self.walk_to(tuple(self.body[:2] + STEP_BACK_M * away))
+        return True
+
+    def can_take(self, pos: np.ndarray) -> bool:
+        """An object's middle at ``pos`` is within reach, between hip and head, and clear
+        above the table."""
+        h = self.config.height_m
+        side = pos[:2] - self.body[:2]
+        side = side / max(float(np.linalg.norm(side)), 1e-6) * SHOULDER_OUT_M
+        shoulder = np.array([*(self.body[:2] + side), FLOOR_Z_M + SHOULDER_HEIGHT * h])
+        between = max(FLOOR_Z_M + HIP_HEIGHT * h, ABOVE_TABLE_M) <= pos[2] <= FLOOR_Z_M + h
+        return bool(between and np.linalg.norm(pos - shoulder) <= self.config.reach_m)
 
     @property
     def hand_closed(self) -> bool:
@@ -68,7 +106,7 @@ class SimulatedHuman:
 
     def update(self, t: float, dt: float, objects: list[tuple[np.ndarray, np.ndarray, bool]]
                ) -> None:
-        """Advance by ``dt``. ``objects``: (position, linear velocity, held up to be taken)."""
+        """Advance by ``dt``. ``objects``: (middle position, linear velocity) of each."""
         if self.walk_target is not None:
             step = self.walk_target - self.body
             dist = np.linalg.norm(step)
@@ -93,14 +131,18 @@ class SimulatedHuman:
             grip_point = pos + 0.02 * self.facing_from(pos)
             if self._move_hand(grip_point, dt, HAND_SPEED_MPS):
                 self.phase = Phase.HOLDING if self.config.takes_object else Phase.HOVERING
-                self._pull_origin = self.hand.copy()
+                self._pull_origin, self._pulled_back = self.hand.copy(), False
         elif self.phase == Phase.HOVERING:
             pos = objects[self.target_object][0]
             self._move_hand(pos + 0.02 * self.facing_from(pos), dt, HAND_SPEED_MPS)
         elif self.phase == Phase.HOLDING:
+            pos = objects[self.target_object][0]
+            if self._pulled_back and np.linalg.norm(pos - self.hand) < FREE_M:
+                self._move_hand(self.carry_position(), dt, HAND_SPEED_MPS)  # it came free
+                return
             back = self.body + np.array([0, 0, 0.25]) - self._pull_origin
             back = back / max(np.linalg.norm(back), 1e-6) * PULL_BACK_M
-            self._move_hand(self._pull_origin + back, dt, PULL_SPEED_MPS)
+            self._pulled_back = self._move_hand(self._pull_origin + back, dt, PULL_SPEED_MPS)
 
     def facing_from(self, pos: np.ndarray) -> np.ndarray:
         d = self.body + np.array([0, 0, pos[2]]) - pos
@@ -116,15 +158,13 @@ class SimulatedHuman:
             pull *= self.config.pull_force_n / norm
         return pull + np.array([0.0, 0.0, weight_n])
 
-    def _presented(self, obj: tuple[np.ndarray, np.ndarray, bool]) -> bool:
-        pos, vel, lifted = obj
-        near = np.linalg.norm(pos[:2] - self.body[:2]) <= REACH_M
-        return bool(lifted and near and np.linalg.norm(vel) < STILL_SPEED_MPS * 2)
+    def _presented(self, obj: tuple[np.ndarray, np.ndarray]) -> bool:
+        pos, vel = obj
+        return self.can_take(pos) and bool(np.linalg.norm(vel) < STILL_SPEED_MPS * 2)
 
     def _look_for_presented(self, t: float, objects) -> None:
-        for i, (pos, vel, lifted) in enumerate(objects):
-            if lifted and np.linalg.norm(pos[:2] - self.body[:2]) <= REACH_M \
-                    and np.linalg.norm(vel) < STILL_SPEED_MPS:
+        for i, (pos, vel) in enumerate(objects):
+            if self.can_take(pos) and np.linalg.norm(vel) < STILL_SPEED_MPS:
                 if self._still_since is None or self.target_object != i:
                     self._still_since, self.target_object = t, i
                 elif t - self._still_since >= STILL_FOR_S:

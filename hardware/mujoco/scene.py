@@ -41,6 +41,7 @@ class CameraSpec:
 class SceneSpec:
     objects: tuple[ObjectPlacement, ...] = ()
     human_xy: tuple[float, float] = (0.35, 0.75)
+    human_height_m: float = 1.75
     camera: CameraSpec = field(default_factory=CameraSpec)
     wrist_camera_size: tuple[int, int] = (320, 240)
 
@@ -63,6 +64,10 @@ def world_mjcf(scene: SceneSpec, timestep_s: float = 0.001) -> str:
     option.set("cone", "elliptic")
     option.set("impratio", "10")
     ET.SubElement(option, "flag", sleep="enable")  # objects at rest cost nothing until touched
+
+    def tall(z: float) -> float:  # a height on the person drawn for 1.75 m, for their own
+        return round(-0.75 + (z + 0.75) * scene.human_height_m / 1.75, 4)
+
     visual = ET.SubElement(root, "visual")
     ET.SubElement(visual, "quality", shadowsize="0", offsamples="0")
     ET.SubElement(visual, "global", offwidth=str(max(scene.camera.width, 640)),
@@ -81,9 +86,9 @@ def world_mjcf(scene: SceneSpec, timestep_s: float = 0.001) -> str:
         f'<camera name="{cam.name}" pos="{pos[0]} {pos[1]} {pos[2]}" fovy="{cam.fovy_deg}" '
         f'xyaxes="{_look_at_xyaxes(pos, np.array(cam.look_at, dtype=float))}"/>',
         f'<body name="human_body" mocap="true" pos="{scene.human_xy[0]} {scene.human_xy[1]} 0">'
-        '<geom type="capsule" fromto="0 0 -0.75 0 0 0.85" size="0.18" rgba="0.35 0.35 0.4 1" '
-        'contype="0" conaffinity="0"/>'
-        '<geom type="sphere" pos="0 0 1.0" size="0.11" rgba="0.9 0.75 0.6 1" '
+        f'<geom type="capsule" fromto="0 0 -0.75 0 0 {tall(0.85)}" size="0.18" '
+        'rgba="0.35 0.35 0.4 1" contype="0" conaffinity="0"/>'
+        f'<geom type="sphere" pos="0 0 {tall(1.0)}" size="0.11" rgba="0.9 0.75 0.6 1" '
         'contype="0" conaffinity="0"/></body>',
         f'<body name="human_hand" mocap="true" pos="{scene.human_xy[0]} {scene.human_xy[1] - 0.2} 0.1">'
         '<geom type="sphere" size="0.04" rgba="0.9 0.75 0.6 1" contype="0" conaffinity="0"/>'

@@ -42,9 +42,6 @@ FT_HISTORY = 2048  # samples (about 2 s at 1 kHz) kept for ForceTorqueSensor.his
 GRIPPER_MAX_FORCE_N = 70.0
 JOINT_SPEED_RAD_S = 2.0
 MOTION_TIMEOUT_MARGIN_S = 3.0
-# An object's middle this high above the table is held up to be taken (a hand-over happens
-# at about 0.3 m); lifted only to be weighed after a grasp (0.1 m), it is not offered yet.
-HELD_UP_M = 0.2
 
 
 @dataclass(frozen=True)
@@ -446,12 +443,12 @@ class MujocoWorld:
 
     # ------------------------------------------------------------ person
 
-    def _object_observations(self) -> list[tuple[np.ndarray, np.ndarray, bool]]:
+    def _object_observations(self) -> list[tuple[np.ndarray, np.ndarray]]:
         d, out = self.data, []
         for b in self.object_bodies:  # the person looks at (and grips) the object's middle
             pos = d.xipos[b].copy()
             vel = d.cvel[b][3:].copy()
-            out.append((pos, vel, bool(pos[2] > HELD_UP_M)))
+            out.append((pos, vel))
         return out
 
     def _update_human(self, dt: float) -> None:
@@ -479,10 +476,16 @@ class MujocoWorld:
         with self.lock:
             self.human.walk_to(xy)
 
-    def human_snapshot(self) -> tuple[np.ndarray, np.ndarray, bool, float]:
-        """Body and hand positions, whether the hand is closed, and the sim time."""
+    def human_hears(self, text: str) -> None:
+        """The person hears the robot say ``text``."""
+        with self.lock:
+            self.human.hear(text)
+
+    def human_snapshot(self) -> tuple[np.ndarray, np.ndarray, bool, float, float]:
+        """Body and hand positions, whether the hand is closed, the sim time and the
+        person's height."""
         h = self.human
-        return h.body.copy(), h.hand.copy(), h.hand_closed, self.time
+        return h.body.copy(), h.hand.copy(), h.hand_closed, self.time, h.config.height_m
 
     # ------------------------------------------------------------ cameras
 
