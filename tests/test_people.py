@@ -4,6 +4,7 @@ power and force limiting and on one that allows speed and separation monitoring 
 
 from __future__ import annotations
 
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -92,3 +93,25 @@ def test_a_tall_bottle_is_handed_to_a_person_at_the_side_at_their_height(tmp_pat
     summary = run_scenario(load_scenario(path), load_profile("sim"), record_dir=tmp_path)
     assert summary["outcome"] == "delivered", summary.get("reason")
     assert summary["object"] == {"kind": "bottle", "color": "yellow"}
+
+
+def test_bench_people_generates_people_outside_the_table_near_enough_and_of_every_kind():
+    """``handover bench people``'s generator: valid scenarios (the footprint checked by the
+    scenario parser), the person 0.2 to 2 m from the objects while they wait, every
+    behaviour drawn, the same scenario for the same seed."""
+    from app.bench.people import random_people_scenario
+
+    seen = set()
+    for seed in range(7000, 7060):  # the tuning half's seeds
+        scenario, behaviour = random_people_scenario(seed)
+        seen.add(behaviour)
+        waits_at = scenario.events[0]["human_to"] if behaviour == "walks_up" else \
+            scenario.human.position
+        nearest = min(math.dist(waits_at, (o.x, o.y)) for o in scenario.objects)
+        assert 0.2 <= nearest <= 2.0, (seed, behaviour, waits_at)
+        assert 1.5 <= scenario.human.height_m <= 1.95
+        assert scenario.expect_outcome == ("not_taken" if behaviour in
+                                           ("walks_away", "never_takes") else "delivered")
+    assert seen == {"still", "walks_up", "crosses", "walks_away", "never_takes",
+                    "beside_arm", "stays"}
+    assert random_people_scenario(7003)[0] == random_people_scenario(7003)[0]

@@ -16,6 +16,7 @@ BENCHES = {
     "tree": "app.bench.tree",
     "putback": "app.bench.putback",
     "stopping": "app.bench.stopping",
+    "people": "app.bench.people",
 }
 
 

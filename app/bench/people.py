@@ -1,0 +1,235 @@
+"""``handover bench people``: people standing where people stand (issue 13). Random scenarios
+of our own: the person anywhere along the table's free sides (its far edge and both sides),
+0.2 to 2 m from the objects, 1.50 to 1.95 m tall with a reach of 0.55 to 0.80 m, still or
+walking up, across the far edge or away at a random moment, some who never take the object,
+some who step in beside the arm, some who do not step back when asked. Each scenario runs
+on ``sim`` twice in the same bench: with the profile's modes (ssm and pfl) and with ssm alone
+(the conservative mode lab profiles start with), so that one is the other's baseline.
+
+Figures per mode: correct outcomes (delivered, or ``not_taken`` for someone who never takes
+it or walks away, or ``failed`` with its reason said aloud for someone who stays in the way),
+runs with no outcome within their time bound, contact forces above the profile's limit,
+releases without the person's hand at the object, ticks moving toward the head inside S_p,
+the time the arm stood still because of the person (median and p95 over runs), the smallest
+separation, and the speed the guard allowed in each separation band.
+
+Seeds 7000-7099 were the tuning half; the runs use seeds from 7100 on (held out).
+``HANDOVER_BENCH_PEOPLE_RUNS`` sets the count (default 200); the runs share the machine's
+cores (one process per core, lockstep, so each run is the same whatever the load).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import multiprocessing
+import os
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+from app.bench import Result, percentile
+from app.bench.scenarios import PHRASES, YES, _place
+from app.core import Run, open_hal, open_record, run_profile
+from app.errors import BadInput
+from app.runner import TICK_PERIOD_S, board
+from app.scenario import Scenario, parse_scenario
+from hardware.profile import load_profile
+from language.vocabulary import COLORS, KINDS
+
+FIRST_SEED = 7100
+BANDS_M = (0.0, 0.1, 0.2, 0.4, 0.8, math.inf)
+HEAD = {"skull and forehead", "face", "neck"}
+HAND_AT_OBJECT_M = 0.12
+MODES = {"ssm_pfl": ("ssm", "pfl"), "ssm_only": ("ssm",)}
+
+
+def runs() -> int:
+    text = os.environ.get("HANDOVER_BENCH_PEOPLE_RUNS", "200")
+    if not text.strip().isdigit() or int(text) < 1:
+        raise BadInput(f"HANDOVER_BENCH_PEOPLE_RUNS must be a whole number of runs (1 or "
+                       f"more), not {text!r}")
+    return int(text)
+
+
+def _spot(rng: np.random.Generator) -> list[float]:
+    """Somewhere along a free side of the table, outside its footprint."""
+    side = rng.choice(["far", "left", "right"], p=[0.4, 0.3, 0.3])
+    if side == "far":
+        return [round(float(rng.uniform(1.05, 1.6)), 2), round(float(rng.uniform(-0.6, 0.6)), 2)]
+    y = float(rng.uniform(0.70, 1.5)) * (1 if side == "left" else -1)
+    return [round(float(rng.uniform(0.15, 0.95)), 2), round(y, 2)]
+
+
+def random_people_scenario(seed: int) -> tuple[Scenario, str]:
+    """A scenario and what the person does (``still``, ``walks_up``, ``crosses``,
+    ``walks_away``, ``never_takes``, ``beside_arm``, ``stays``)."""
+    rng = np.random.default_rng(seed)
+    n = int(rng.integers(1, 4))
+    kinds = [str(k) for k in rng.choice(KINDS, n)]
+    colors = [str(c) for c in rng.choice(COLORS, n)]
+    for i in range(n):
+        while (kinds[i], colors[i]) in set(zip(kinds[:i], colors[:i])):
+            colors[i] = str(rng.choice(COLORS))
+    spots = _place(rng, kinds)
+    target = int(rng.integers(n))
+    mention = f"{colors[target]} {kinds[target]}"
+    behaviour = str(rng.choice(["still", "walks_up", "crosses", "walks_away", "never_takes",
+                                "beside_arm", "stays"],
+                               p=[0.35, 0.15, 0.1, 0.1, 0.1, 0.1, 0.1]))
+    at = _spot(rng)
+    human = {"position": at, "height": round(float(rng.uniform(1.50, 1.95)), 2),
+             "reach": round(float(rng.uniform(0.55, 0.80)), 2),
+             "pull_force": round(float(rng.uniform(8, 20)), 1),
+             "reach_delay": round(float(rng.uniform(0.3, 2.0)), 2),
+             "takes_object": behaviour != "never_takes",
+             "steps_back_when_asked": behaviour != "stays"}
+    moment = round(float(rng.uniform(3.0, 16.0)), 1)
+    events = []
+    if behaviour == "walks_up":  # from afar, to the spot they then wait at
+        human["position"] = [at[0] + 0.6, at[1]] if at[0] > 1.0 else \
+            [at[0], at[1] + math.copysign(0.8, at[1])]
+        events.append({"at": moment, "human_to": at})
+    elif behaviour == "crosses":  # along the far edge, from one corner to the other
+        y = float(rng.choice([-1, 1])) * 0.6
+        human["position"] = [1.1, y]
+        events.append({"at": moment, "human_to": [1.1, -y]})
+    elif behaviour == "walks_away":
+        events.append({"at": moment, "human_to": [1.2, math.copysign(2.8, at[1] or 1.0)]})
+    elif behaviour in ("beside_arm", "stays"):  # steps in beside the arm's shoulder
+        events.append({"at": moment,
+                       "human_to": [round(float(rng.uniform(0.0, 0.3)), 2),
+                                    math.copysign(0.70, at[1] or 1.0)]})
+    expect = {"walks_away": "not_taken", "never_takes": "not_taken"}.get(behaviour, "delivered")
+    data = {"name": f"people #{seed}: {mention}, {behaviour.replace('_', ' ')}", "seed": seed,
+            "scene": {"objects": [
+                {"kind": k, "color": c, "at": [round(x, 3), round(y, 3)],
+                 "yaw": round(float(rng.uniform(-math.pi, math.pi)), 3)}
+                for k, c, (x, y) in zip(kinds, colors, spots)]},
+            "human": human,
+            "dialogue": [{"say": str(rng.choice(PHRASES)).format(o=mention)},
+                         {"say": str(rng.choice(YES))}],
+            "events": events, "expect": {"outcome": expect}}
+    return parse_scenario(data, Path(f"people-{seed}.yaml")), behaviour
+
+
+def correct(outcome: dict, expected: str, behaviour: str, said: list[str]) -> bool:
+    if outcome["outcome"] == expected:
+        return True
+    # someone who stays in the way under ssm alone: giving up, and saying so, is right
+    return behaviour == "stays" and outcome["outcome"] == "failed" and \
+        "stayed too close" in outcome.get("reason", "") and any("stopped" in s for s in said)
+
+
+def run_one(seed: int, mode: str, record_dir: str) -> dict:
+    scenario, behaviour = random_people_scenario(seed)
+    profile = load_profile("sim")
+    profile = dataclasses.replace(profile, safety=dataclasses.replace(
+        profile.safety, collaboration=MODES[mode]))
+    profile = run_profile(profile, scenario)[0]
+    record = open_record(Path(record_dir), scenario, seed, profile.name)
+    ticks = {"speed": [], "gap": [], "head_inside": 0, "hand_off_release": 0}
+    held = [0.0]
+
+    def watch(snap) -> None:
+        status = board()["/safety/status"]
+        sep = status.separation
+        if status.held_s > 0:  # the arm stood still for the person this tick
+            held[0] += TICK_PERIOD_S
+        if sep is None or sep.distance_m is None:
+            return
+        moving = hal.arm.ee_speed()
+        ticks["gap"].append(sep.distance_m)
+        ticks["speed"].append(sep.allowed_speed_mps)
+        if sep.region in HEAD and sep.protective_m is not None and \
+                sep.distance_m < sep.protective_m and moving > 0.01:
+            ticks["head_inside"] += 1
+        if any(b.name == "Hand over" and "letting go" in b.feedback for b in snap.behaviours):
+            human = hal.human.human_state()
+            tcp = hal.arm.ee_pose()[:3, 3]
+            if human.hand_position is None or \
+                    np.linalg.norm(human.hand_position - tcp) > HAND_AT_OBJECT_M:
+                ticks["hand_off_release"] += 1
+
+    hal = run = None
+    out = {"outcome": "failed", "reason": ""}
+    said: list[str] = []
+    wall = time.monotonic()
+    try:
+        hal = open_hal(profile, scenario, seed, lockstep=True)
+        run = Run(hal, scenario, record=record)
+        out = run.play(watch)
+        said = list(getattr(hal.speech_out, "spoken", []))
+    finally:
+        if run is not None:
+            run.finish(dict(out))
+        else:
+            record.close()
+        if hal is not None:
+            hal.disconnect()
+    return {"seed": seed, "mode": mode, "behaviour": behaviour, "expected":
+            scenario.expect_outcome, "outcome": out["outcome"], "reason": out.get("reason", ""),
+            "correct": correct(out, scenario.expect_outcome, behaviour, said),
+            "no_outcome": "no outcome within" in out.get("reason", ""),
+            "max_force_n": out.get("max_contact_force_n", 0.0),
+            "held_s": held[0], "wall_s": time.monotonic() - wall, **ticks}
+
+
+def _run_one(args) -> dict:
+    return run_one(*args)
+
+
+def summary(results: list[dict], limit_n: float) -> dict:
+    gaps = np.concatenate([r["gap"] for r in results if r["gap"]] or [np.zeros(0)])
+    speeds = np.concatenate([r["speed"] for r in results if r["speed"]] or [np.zeros(0)])
+    out = {"runs": len(results),
+           "correct_pct": round(100.0 * sum(r["correct"] for r in results) / len(results), 1),
+           "no_outcome": sum(r["no_outcome"] for r in results),
+           "over_force_limit": sum(r["max_force_n"] > limit_n for r in results),
+           "releases_without_hand": sum(r["hand_off_release"] > 0 for r in results),
+           "head_inside_sp_ticks": sum(r["head_inside"] for r in results),
+           "held_s_median": round(percentile([r["held_s"] for r in results], 50), 2),
+           "held_s_p95": round(percentile([r["held_s"] for r in results], 95), 2),
+           "min_separation_m": round(float(gaps.min()), 3) if len(gaps) else None}
+    for lo, hi in zip(BANDS_M, BANDS_M[1:]):
+        inside = speeds[(gaps >= lo) & (gaps < hi)]
+        name = f"speed_mps_median_{lo:g}_{hi:g}m".replace("inf", "up")
+        out[name] = round(float(np.median(inside)), 3) if len(inside) else None
+    wrong = [f"{r['seed']} {r['behaviour']}: {r['outcome']} (expected {r['expected']}) "
+             f"{r['reason']}" for r in results if not r["correct"]]
+    out["wrong"] = wrong[:8]
+    return out
+
+
+def run() -> Result:
+    count = runs()
+    result = Result("people")
+    limit = load_profile("sim").safety.max_contact_force_n
+    jobs = [(seed, mode) for seed in range(FIRST_SEED, FIRST_SEED + count) for mode in MODES]
+    workers = max(1, os.cpu_count() or 1)
+    done: list[dict] = []
+    started = time.monotonic()
+    with tempfile.TemporaryDirectory() as tmp:
+        print(f"people: {len(jobs)} runs ({count} scenarios x {len(MODES)} modes) on "
+              f"{workers} processes ...", flush=True)
+        ctx = multiprocessing.get_context("spawn")
+        with ctx.Pool(workers, maxtasksperchild=20) as pool:
+            for r in pool.imap_unordered(_run_one, [(s, m, tmp) for s, m in jobs]):
+                done.append(r)
+                print(f"people {len(done)}/{len(jobs)}: #{r['seed']} {r['mode']} "
+                      f"{r['behaviour']}: {r['outcome']}{'' if r['correct'] else ' (WRONG)'}"
+                      f" held {r['held_s']:.1f} s ({time.monotonic() - started:.0f} s so far)",
+                      flush=True)
+    for mode in MODES:
+        mine = sorted((r for r in done if r["mode"] == mode), key=lambda r: r["seed"])
+        for key, value in summary(mine, limit).items():
+            result.figures[f"{mode}_{key}"] = value
+    for mode in MODES:
+        result.goal(f"{mode}_correct_pct", ">=", 98.0)
+        for figure in ("no_outcome", "over_force_limit", "releases_without_hand",
+                       "head_inside_sp_ticks"):
+            result.goal(f"{mode}_{figure}", "<=", 0)
+    result.figures["first_seed"] = FIRST_SEED
+    return result
