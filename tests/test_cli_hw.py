@@ -80,15 +80,17 @@ def test_help_is_available_for_each_command():
         assert result.returncode == 0 and "usage" in result.stdout
 
 
-@pytest.mark.parametrize("variable, value, says", [
-    ("HANDOVER_BENCH_PUTBACK_RUNS", "lots", "HANDOVER_BENCH_PUTBACK_RUNS must be a whole number"),
-    ("HANDOVER_BENCH_PUTBACK_BATCHES", "sim:loud",
+@pytest.mark.parametrize("bench, variable, value, says", [
+    ("putback", "HANDOVER_BENCH_PUTBACK_RUNS", "lots",
+     "HANDOVER_BENCH_PUTBACK_RUNS must be a whole number"),
+    ("putback", "HANDOVER_BENCH_PUTBACK_BATCHES", "sim:loud",
      "HANDOVER_BENCH_PUTBACK_BATCHES lists batches from sim:quiet, sim:hog, franka_sim:quiet"),
+    ("people", "HANDOVER_BENCH_PEOPLE_RUNS", "0", "HANDOVER_BENCH_PEOPLE_RUNS must be a whole"),
 ])
-def test_a_nonsense_bench_setting_is_one_message_and_exit_2(variable, value, says):
+def test_a_nonsense_bench_setting_is_one_message_and_exit_2(bench, variable, value, says):
     import os
 
-    result = subprocess.run([sys.executable, "-m", "app", "bench", "putback"],
+    result = subprocess.run([sys.executable, "-m", "app", "bench", bench],
                             capture_output=True, text=True, timeout=120,
                             env=dict(os.environ, **{variable: value}))
     assert result.returncode == 2, result.stderr

@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import platform
 from dataclasses import dataclass, field
+from pathlib import Path
 
 # name -> module; a benchmark is listed when it measures something real
 BENCHES = {
@@ -53,6 +54,42 @@ def on_own_address(profile, host: str) -> None:
         for key, value in device.items():
             if isinstance(value, str) and home in value:
                 device[key] = value.replace(home, host)
+
+
+def play_recorded(profile, scenario, record_dir, watch=None) -> tuple[dict, list[str], str]:
+    """One lockstep run of ``scenario`` on ``profile`` (already the run's profile), with a
+    record in ``record_dir``; ``watch(snap, hal)`` after each tick. The scored outcome, what
+    the robot said, and the record's path; the record is closed whatever happens."""
+    from app.core import Run, open_hal, open_record
+
+    record = open_record(Path(record_dir), scenario, scenario.seed, profile.name)
+    hal = run = None
+    out: dict = {"outcome": "failed", "reason": ""}
+    said: list[str] = []
+    try:
+        hal = open_hal(profile, scenario, scenario.seed, lockstep=True)
+        run = Run(hal, scenario, record=record)
+        out = run.play(None if watch is None else lambda snap: watch(snap, hal))
+        said = list(getattr(hal.speech_out, "spoken", []))
+    finally:
+        if run is not None:
+            run.finish(dict(out))
+        else:
+            record.close()
+        if hal is not None:
+            hal.disconnect()
+    return out, said, str(record.path)
+
+
+def runs_from_env(name: str, default: int) -> int:
+    """A count of runs from the environment variable ``name``; BadInput naming it when it is
+    no count."""
+    from app.errors import BadInput
+
+    text = os.environ.get(name, str(default))
+    if not text.strip().isdigit() or int(text) < 1:
+        raise BadInput(f"{name} must be a whole number of runs (1 or more), not {text!r}")
+    return int(text)
 
 
 def percentile(values, q: float) -> float:

@@ -30,28 +30,18 @@ from pathlib import Path
 
 import numpy as np
 
-from app.bench import Result, percentile
-from app.bench.scenarios import PHRASES, YES, _place
-from app.core import Run, open_hal, open_record, run_profile
-from app.errors import BadInput
+from app.bench import Result, percentile, play_recorded, runs_from_env
+from app.bench.scenarios import PHRASES, YES, random_table
+from app.core import run_profile
 from app.runner import TICK_PERIOD_S, board
 from app.scenario import Scenario, parse_scenario
 from hardware.profile import load_profile
-from language.vocabulary import COLORS, KINDS
 
 FIRST_SEED = 7100
 BANDS_M = (0.0, 0.1, 0.2, 0.4, 0.8, math.inf)
 HEAD = {"skull and forehead", "face", "neck"}
 HAND_AT_OBJECT_M = 0.12
 MODES = {"ssm_pfl": ("ssm", "pfl"), "ssm_only": ("ssm",)}
-
-
-def runs() -> int:
-    text = os.environ.get("HANDOVER_BENCH_PEOPLE_RUNS", "200")
-    if not text.strip().isdigit() or int(text) < 1:
-        raise BadInput(f"HANDOVER_BENCH_PEOPLE_RUNS must be a whole number of runs (1 or "
-                       f"more), not {text!r}")
-    return int(text)
 
 
 def _spot(rng: np.random.Generator) -> list[float]:
@@ -67,15 +57,8 @@ def random_people_scenario(seed: int) -> tuple[Scenario, str]:
     """A scenario and what the person does (``still``, ``walks_up``, ``crosses``,
     ``walks_away``, ``never_takes``, ``beside_arm``, ``stays``)."""
     rng = np.random.default_rng(seed)
-    n = int(rng.integers(1, 4))
-    kinds = [str(k) for k in rng.choice(KINDS, n)]
-    colors = [str(c) for c in rng.choice(COLORS, n)]
-    for i in range(n):
-        while (kinds[i], colors[i]) in set(zip(kinds[:i], colors[:i])):
-            colors[i] = str(rng.choice(COLORS))
-    spots = _place(rng, kinds)
-    target = int(rng.integers(n))
-    mention = f"{colors[target]} {kinds[target]}"
+    table = random_table(rng, 3)
+    mention = table.mention
     behaviour = str(rng.choice(["still", "walks_up", "crosses", "walks_away", "never_takes",
                                 "beside_arm", "stays"],
                                p=[0.35, 0.15, 0.1, 0.1, 0.1, 0.1, 0.1]))
@@ -104,10 +87,7 @@ def random_people_scenario(seed: int) -> tuple[Scenario, str]:
                                     math.copysign(0.70, at[1] or 1.0)]})
     expect = {"walks_away": "not_taken", "never_takes": "not_taken"}.get(behaviour, "delivered")
     data = {"name": f"people #{seed}: {mention}, {behaviour.replace('_', ' ')}", "seed": seed,
-            "scene": {"objects": [
-                {"kind": k, "color": c, "at": [round(x, 3), round(y, 3)],
-                 "yaw": round(float(rng.uniform(-math.pi, math.pi)), 3)}
-                for k, c, (x, y) in zip(kinds, colors, spots)]},
+            "scene": {"objects": table.objects(rng)},
             "human": human,
             "dialogue": [{"say": str(rng.choice(PHRASES)).format(o=mention)},
                          {"say": str(rng.choice(YES))}],
@@ -129,11 +109,10 @@ def run_one(seed: int, mode: str, record_dir: str) -> dict:
     profile = dataclasses.replace(profile, safety=dataclasses.replace(
         profile.safety, collaboration=MODES[mode]))
     profile = run_profile(profile, scenario)[0]
-    record = open_record(Path(record_dir), scenario, seed, profile.name)
     ticks = {"speed": [], "gap": [], "head_inside": 0, "hand_off_release": 0}
     held = [0.0]
 
-    def watch(snap) -> None:
+    def watch(snap, hal) -> None:
         status = board()["/safety/status"]
         sep = status.separation
         if status.held_s > 0:  # the arm stood still for the person this tick
@@ -153,22 +132,8 @@ def run_one(seed: int, mode: str, record_dir: str) -> dict:
                     np.linalg.norm(human.hand_position - tcp) > HAND_AT_OBJECT_M:
                 ticks["hand_off_release"] += 1
 
-    hal = run = None
-    out = {"outcome": "failed", "reason": ""}
-    said: list[str] = []
     wall = time.monotonic()
-    try:
-        hal = open_hal(profile, scenario, seed, lockstep=True)
-        run = Run(hal, scenario, record=record)
-        out = run.play(watch)
-        said = list(getattr(hal.speech_out, "spoken", []))
-    finally:
-        if run is not None:
-            run.finish(dict(out))
-        else:
-            record.close()
-        if hal is not None:
-            hal.disconnect()
+    out, said, _ = play_recorded(profile, scenario, record_dir, watch)
     return {"seed": seed, "mode": mode, "behaviour": behaviour, "expected":
             scenario.expect_outcome, "outcome": out["outcome"], "reason": out.get("reason", ""),
             "correct": correct(out, scenario.expect_outcome, behaviour, said),
@@ -204,7 +169,7 @@ def summary(results: list[dict], limit_n: float) -> dict:
 
 
 def run() -> Result:
-    count = runs()
+    count = runs_from_env("HANDOVER_BENCH_PEOPLE_RUNS", 200)
     result = Result("people")
     limit = load_profile("sim").safety.max_contact_force_n
     jobs = [(seed, mode) for seed in range(FIRST_SEED, FIRST_SEED + count) for mode in MODES]

@@ -28,26 +28,16 @@ from pathlib import Path
 
 import numpy as np
 
-from app.bench import Result, on_own_address, percentile
-from app.bench.scenarios import PEOPLE, PHRASES, YES, _place
-from app.core import Run, open_hal, open_record, run_profile
+from app.bench import Result, on_own_address, percentile, play_recorded, runs_from_env
+from app.bench.scenarios import PEOPLE, PHRASES, YES, random_table
+from app.core import run_profile
 from app.errors import BadInput
 from app.runner import board
 from app.scenario import Scenario, parse_scenario
 from hardware.franka.sim import free_loopback_host
 from hardware.profile import load_profile
-from language.vocabulary import COLORS, KINDS
 from trees import PRODUCT_TREE
 from trees.document import read as read_tree
-
-
-def runs_per_batch() -> int:
-    """``HANDOVER_BENCH_PUTBACK_RUNS`` (default 30); BadInput naming it when it is no count."""
-    text = os.environ.get("HANDOVER_BENCH_PUTBACK_RUNS", "30")
-    if not text.strip().isdigit() or int(text) < 1:
-        raise BadInput(f"HANDOVER_BENCH_PUTBACK_RUNS must be a whole number of runs (1 or "
-                       f"more), not {text!r}")
-    return int(text)
 
 
 BATCHES = ("sim:quiet", "sim:hog", "franka_sim:quiet", "franka_sim:hog")
@@ -79,25 +69,15 @@ def random_putback_scenario(seed: int) -> Scenario:
     """Someone asks for an object and then does not take it: half never reach for it, half
     walk away at a random moment of the task to a far corner and stay there."""
     rng = np.random.default_rng(seed)
-    n = int(rng.integers(1, 4))
-    kinds = [str(k) for k in rng.choice(KINDS, n)]
-    colors = [str(c) for c in rng.choice(COLORS, n)]
-    for i in range(n):
-        while (kinds[i], colors[i]) in set(zip(kinds[:i], colors[:i])):
-            colors[i] = str(rng.choice(COLORS))
-    spots = _place(rng, kinds)
-    target = int(rng.integers(n))
-    mention = f"{colors[target]} {kinds[target]}"
+    table = random_table(rng, 3)
+    mention = table.mention
     person = PEOPLE[int(rng.integers(len(PEOPLE)))]
     walks_away = bool(rng.random() < 0.5)
     data = {
         "name": f"put back #{seed}: {mention}, "
                 f"{'walks away' if walks_away else 'never takes it'}",
         "seed": seed,
-        "scene": {"objects": [
-            {"kind": k, "color": c, "at": [round(x, 3), round(y, 3)],
-             "yaw": round(float(rng.uniform(-math.pi, math.pi)), 3)}
-            for k, c, (x, y) in zip(kinds, colors, spots)]},
+        "scene": {"objects": table.objects(rng)},
         "human": {"position": list(person), "takes_object": walks_away,
                   "pull_force": round(float(rng.uniform(8, 20)), 1)},
         "dialogue": [{"say": str(rng.choice(PHRASES)).format(o=mention)},
@@ -118,29 +98,16 @@ def run_one(scenario: Scenario, profile_name: str, record_dir: Path,
     if profile_name == "franka_sim":  # an address of its own: never meets another franky-sim
         on_own_address(profile, HOST[0])
     profile = run_profile(profile, scenario)[0]
-    record = open_record(record_dir, scenario, scenario.seed, profile.name)
     forces: list[float] = []
-    hal = run = None
-    out = {"outcome": "failed", "reason": ""}
 
-    def watch(snap) -> None:
+    def watch(snap, hal) -> None:
         if any(b.status == "RUNNING" and b.name in steps for b in snap.behaviours):
             forces.append(float(board()["/safety/status"].contact_force_n))
 
-    try:
-        hal = open_hal(profile, scenario, scenario.seed, lockstep=True)
-        run = Run(hal, scenario, record=record)
-        out = run.play(watch)
-    finally:
-        if run is not None:
-            run.finish(dict(out))
-        else:
-            record.close()
-        if hal is not None:
-            hal.disconnect()
+    out, _, record = play_recorded(profile, scenario, record_dir, watch)
     return {"outcome": out["outcome"], "reason": out.get("reason", ""),
             "max_force_n": out.get("max_contact_force_n", 0.0), "putback_forces": forces,
-            "record": str(record.path)}
+            "record": record}
 
 
 HOST = [""]
@@ -196,7 +163,7 @@ def batch(profile_name: str, hog: bool, steps: set[str], record_dir: Path) -> di
 
 def run() -> Result:
     global RUNS
-    RUNS = runs_per_batch()
+    RUNS = runs_from_env("HANDOVER_BENCH_PUTBACK_RUNS", 30)
     chosen = batches()
     result = Result("putback")
     steps = putback_steps()

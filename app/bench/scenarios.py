@@ -7,6 +7,7 @@ delivered."""
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -38,28 +39,50 @@ def _place(rng: np.random.Generator, kinds: list[str]) -> list[tuple[float, floa
     return [(x, y) for x, y, _ in spots]
 
 
-def random_scenario(seed: int) -> Scenario:
-    rng = np.random.default_rng(seed)
-    n = int(rng.integers(1, 6))
+@dataclass(frozen=True)
+class Table:
+    """Objects drawn for a random scenario, and the one the person asks for."""
+
+    kinds: list[str]
+    colors: list[str]
+    spots: list[tuple[float, float]]
+    target: int
+
+    @property
+    def mention(self) -> str:
+        return f"{self.colors[self.target]} {self.kinds[self.target]}"
+
+    def objects(self, rng: np.random.Generator) -> list[dict]:
+        """The scenario's ``scene.objects``, each at a random yaw."""
+        return [{"kind": k, "color": c, "at": [round(x, 3), round(y, 3)],
+                 "yaw": round(float(rng.uniform(-math.pi, math.pi)), 3)}
+                for k, c, (x, y) in zip(self.kinds, self.colors, self.spots)]
+
+
+def random_table(rng: np.random.Generator, most: int) -> Table:
+    """1 to ``most`` objects, no two the same (the request must be answerable), placed apart
+    on the table, and which one is asked for."""
+    n = int(rng.integers(1, most + 1))
     kinds = [str(k) for k in rng.choice(KINDS, n)]
     colors = [str(c) for c in rng.choice(COLORS, n)]
-    pairs = set()
-    for i in range(n):  # no two identical objects: the request must be answerable
-        while (kinds[i], colors[i]) in pairs:
+    for i in range(n):
+        while (kinds[i], colors[i]) in set(zip(kinds[:i], colors[:i])):
             colors[i] = str(rng.choice(COLORS))
-        pairs.add((kinds[i], colors[i]))
     spots = _place(rng, kinds)
-    target = int(rng.integers(n))
-    mention = f"{colors[target]} {kinds[target]}"
+    return Table(kinds, colors, spots, int(rng.integers(n)))
+
+
+def random_scenario(seed: int) -> Scenario:
+    rng = np.random.default_rng(seed)
+    table = random_table(rng, 5)
+    kinds, colors, target = table.kinds, table.colors, table.target
+    mention = table.mention
     if kinds.count(kinds[target]) == 1 and rng.random() < 0.3:
         mention = kinds[target]
     data = {
         "name": f"random #{seed}: {mention}",
         "seed": seed,
-        "scene": {"objects": [
-            {"kind": k, "color": c, "at": [round(x, 3), round(y, 3)],
-             "yaw": round(float(rng.uniform(-math.pi, math.pi)), 3)}
-            for k, c, (x, y) in zip(kinds, colors, spots)]},
+        "scene": {"objects": table.objects(rng)},
         "human": {"position": list(PEOPLE[int(rng.integers(len(PEOPLE)))]),
                   "pull_force": round(float(rng.uniform(8, 20)), 1),
                   "reach_delay": round(float(rng.uniform(0.3, 2.0)), 2)},
