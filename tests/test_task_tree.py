@@ -357,3 +357,22 @@ def test_a_box_carried_back_past_a_bottle_clears_it(tmp_path):
     run = run_one(scenario, "sim", tmp_path, putback_steps())
     assert run["outcome"] == "not_taken", run["reason"]
     assert run["max_force_n"] < 20.0
+
+
+@pytest.mark.parametrize("stage", ["Confirm", "Approach", "Carry to the person", "Hand over",
+                                   "Retreat home", "Report"])
+def test_an_estop_at_any_stage_is_latched_logged_and_stops_the_arm_on_that_tick(harness,
+                                                                               stage):
+    """Talking, moving at the object, carrying, presenting, going home, reporting: the stop
+    pressed at that tick fails the guard on the next one, the whole tree with it, and the
+    arm's motion has ended by then (the safety layer halts it as it latches)."""
+    h = harness()
+    h.until(lambda: h.status(stage) == "RUNNING", 40)
+    press_estop(h.hal, "operator (test)")
+    assert h.hal.arm.motion_progress().status != MotionStatus.RUNNING
+    h.tick()
+    assert h.status("Emergency stop clear") == "FAILURE"
+    assert h.snap.root_status == "FAILURE"
+    assert [e.kind for e in h.board("/safety/status").events].count("estop") == 1
+    h.hal.advance(0.5)
+    assert h.hal.arm.ee_speed() < 0.01
