@@ -14,7 +14,7 @@ from pydantic import AfterValidator, ConfigDict, ValidationInfo, field_validator
 from hardware.config import Config, ConfigError, Problem, Text, load_yaml, number, validate, vector
 from hardware.mujoco.human import HumanConfig
 from hardware.mujoco.objects import SPECS
-from hardware.mujoco.scene import ObjectPlacement, SceneSpec
+from hardware.mujoco.scene import TABLE_FOOTPRINT, ObjectPlacement, SceneSpec
 from language.vocabulary import COLORS, KINDS
 
 OUTCOMES = ("delivered", "declined", "not_found", "not_taken", "aborted", "failed")
@@ -54,9 +54,6 @@ class Scene(Config):
                 if gap < -0.002:
                     raise Problem(f"overlaps scene.objects[{j}]", "objects", i)
         return self
-
-
-TABLE_FOOTPRINT = ((0.10, 1.00), (-0.65, 0.65))  # x, y (m): nobody stands inside it
 
 
 def outside_the_table(at: list[float]) -> list[float]:

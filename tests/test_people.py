@@ -115,3 +115,16 @@ def test_bench_people_generates_people_outside_the_table_near_enough_and_of_ever
     assert seen == {"still", "walks_up", "crosses", "walks_away", "never_takes",
                     "beside_arm", "stays"}
     assert random_people_scenario(7003)[0] == random_people_scenario(7003)[0]
+
+
+@pytest.mark.parametrize("comes", [True, False])
+def test_a_person_out_of_reach_is_asked_to_come_closer(tmp_path, comes):
+    """Far beyond the table's far edge: the object is presented as near as the arm reaches,
+    out of this person's reach; the robot asks them to come closer. Who does takes it; who
+    does not gets it put back."""
+    path = scenario_file(tmp_path, {"position": [1.75, 0.0], "steps_back_when_asked": comes},
+                         expect="delivered" if comes else "not_taken", name=f"far {comes}")
+    summary = run_scenario(load_scenario(path), load_profile("sim"), record_dir=tmp_path)
+    assert summary["outcome"] == ("delivered" if comes else "not_taken"), summary.get("reason")
+    ticks = [line for line in read_record(summary["record"]) if line["type"] == "tick"]
+    assert any("asked you to come closer" in b["feedback"] for t in ticks for b in t["tree"])

@@ -24,7 +24,6 @@ TAKE_TIMEOUT_S = 10.0
 SETTLE_S = 0.3  # the arm settles before the held load is measured
 OPEN_WIDTH_M = 0.07
 COME_CLOSER = "Could you come a little closer? I can't reach you from here."
-MAX_REACH_M = 0.80  # from a person's shoulder: beyond it, nobody can take the object
 SSM_MARGIN_M = 0.05  # beyond S_p, so that the arm still moves (slowly) as it arrives
 
 
@@ -203,11 +202,11 @@ class HandOver(py_trees.behaviour.Behaviour):
             height = human.height_m or self.hal.profile.safety.separation.person_height_m
             floor = self.hal.profile.safety.separation.floor_z_m
             if human.body_position is not None and not within_reach(
-                    human.body_position, tcp, height, floor, MAX_REACH_M):
+                    human.body_position, tcp, height, floor):
                 if not self.asked_closer:
                     self.asked_closer = True
                     self._say(COME_CLOSER)
-                self.feedback_message = "out of your reach: asked you to come closer"
+                self.feedback_message = "out of comfortable reach: asked you to come closer"
             elif hand_near:
                 self.feedback_message = "your hand is here: take it"
             else:

@@ -16,10 +16,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from hardware.mujoco.scene import TABLE_FOOTPRINT
+
 FLOOR_Z_M = -0.75  # the floor, below the table top (z = 0)
 SHOULDER_HEIGHT, SHOULDER_OUT_M, HIP_HEIGHT = 0.82, 0.19, 0.50  # of the height; m; of it
 ABOVE_TABLE_M = 0.2  # an object lifted less than this (to be weighed) is not offered yet
 STEP_BACK_M = 0.3
+COME_CLOSER_M = 0.4
+EDGE_M = 0.03  # how close to its edge a person stands
 HAND_SPEED_MPS = 0.6
 WALK_SPEED_MPS = 1.0
 STILL_SPEED_MPS = 0.08  # a held object sways a little; a moving arm is faster than this
@@ -78,9 +82,27 @@ class SimulatedHuman:
         self.walk_target = np.array([xy[0], xy[1], 0.0])
 
     def hear(self, text: str) -> None:
-        """The robot said ``text``: a person asked to step back does (if this one does)."""
+        """The robot said ``text``: a person asked to step back or to come closer does (if
+        this one does what they are asked)."""
         if "step back" in text.lower():
             self.step_back()
+        elif "come a little closer" in text.lower():
+            self.come_closer()
+
+    def come_closer(self) -> bool:
+        """Walk ``COME_CLOSER_M`` toward the robot, stopping at the table's edge."""
+        if not self.config.steps_back_when_asked:
+            return False
+        toward = -self.body[:2] / max(float(np.linalg.norm(self.body[:2])), 1e-6)
+        x, y = self.body[:2] + COME_CLOSER_M * toward
+        (x0, x1), (y0, y1) = TABLE_FOOTPRINT
+        if x0 - EDGE_M < x < x1 + EDGE_M and y0 - EDGE_M < y < y1 + EDGE_M:
+            if self.body[0] > x1:  # at the far edge: up to it
+                x = x1 + EDGE_M
+            else:  # at a side
+                y = (y1 + EDGE_M) if self.body[1] > 0 else (y0 - EDGE_M)
+        self.walk_to((float(x), float(y)))
+        return True
 
     def step_back(self) -> bool:
         """Step ``STEP_BACK_M`` away from the robot (if this person does when asked)."""

@@ -16,6 +16,7 @@ from hardware.fr3 import arm_mjcf
 from hardware.mujoco.objects import object_body_xml
 
 TABLE_COLOR = "0.55 0.53 0.50 1"
+TABLE_FOOTPRINT = ((0.10, 1.00), (-0.65, 0.65))  # x, y (m) of the table top; nobody stands in it
 
 
 @dataclass(frozen=True)
@@ -65,6 +66,8 @@ def world_mjcf(scene: SceneSpec, timestep_s: float = 0.001) -> str:
     option.set("impratio", "10")
     ET.SubElement(option, "flag", sleep="enable")  # objects at rest cost nothing until touched
 
+    (tx0, tx1), (ty0, ty1) = TABLE_FOOTPRINT
+
     def tall(z: float) -> float:  # a height on the person drawn for 1.75 m, for their own
         return round(-0.75 + (z + 0.75) * scene.human_height_m / 1.75, 4)
 
@@ -81,7 +84,8 @@ def world_mjcf(scene: SceneSpec, timestep_s: float = 0.001) -> str:
     parts = [
         '<light name="top" pos="0.5 0 2.0" dir="0 0 -1" diffuse="0.6 0.6 0.6" castshadow="false"/>',
         '<geom name="floor" type="plane" size="3 3 0.1" pos="0 0 -0.75" rgba="0.3 0.3 0.32 1"/>',
-        f'<geom name="table" type="box" size="0.45 0.65 0.02" pos="0.55 0 -0.02" '
+        f'<geom name="table" type="box" size="{(tx1 - tx0) / 2:g} {(ty1 - ty0) / 2:g} 0.02" '
+        f'pos="{(tx0 + tx1) / 2:g} {(ty0 + ty1) / 2:g} -0.02" '
         f'rgba="{TABLE_COLOR}" friction="0.8 0.01 0.0005"/>',
         f'<camera name="{cam.name}" pos="{pos[0]} {pos[1]} {pos[2]}" fovy="{cam.fovy_deg}" '
         f'xyaxes="{_look_at_xyaxes(pos, np.array(cam.look_at, dtype=float))}"/>',
