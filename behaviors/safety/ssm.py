@@ -16,6 +16,7 @@ speed is the highest v_r for which the separation stays at least S_p(v_r).
 
 from __future__ import annotations
 
+import bisect
 from dataclasses import dataclass
 
 import numpy as np
@@ -165,13 +166,21 @@ class Stopping:
         top = self.speeds_mps[-1]
         if v > top:  # beyond the measurements: the time grows with the speed
             return self.times_s[-1] * v / top
-        return float(np.interp(v, (0.0, *self.speeds_mps), (0.0, *self.times_s)))
+        return _interp(v, self.speeds_mps, self.times_s)
 
     def distance_m(self, v: float) -> float:
         top = self.speeds_mps[-1]
         if v > top:  # and the distance with its square
             return self.distances_m[-1] * (v / top) ** 2
-        return float(np.interp(v, (0.0, *self.speeds_mps), (0.0, *self.distances_m)))
+        return _interp(v, self.speeds_mps, self.distances_m)
+
+
+def _interp(v: float, xs: tuple[float, ...], ys: tuple[float, ...]) -> float:
+    """Linear between (0, 0) and the measured points (plain Python: this runs 30 times a
+    tick, where numpy's call overhead is most of the cost)."""
+    i = bisect.bisect_left(xs, v)
+    x0, y0 = (0.0, 0.0) if i == 0 else (xs[i - 1], ys[i - 1])
+    return y0 + (ys[i] - y0) * (v - x0) / (xs[i] - x0)
 
 
 @dataclass(frozen=True)
@@ -198,7 +207,7 @@ def ssm_speed(separation_m: float, v_h: float, p: SsmParams, top_mps: float) -> 
     if protective_distance(0.0, v_h, p) > separation_m:
         return 0.0
     lo, hi = 0.0, top_mps
-    for _ in range(40):
+    for _ in range(24):  # to within top_mps / 2**24
         mid = (lo + hi) / 2
         lo, hi = (mid, hi) if protective_distance(mid, v_h, p) <= separation_m else (lo, mid)
     return lo
