@@ -13,7 +13,10 @@ releases without the person's hand at the object, ticks moving toward the head i
 the time the arm stood still because of the person (median and p95 over runs), the smallest
 separation, and the speed the guard allowed in each separation band.
 
-Seeds 7000-7099 were the tuning half; the runs use seeds from 7100 on (held out).
+Seeds 7000-7299 are the tuning half (7100-7119 showed three faults of the simulated person:
+a hovering hand that followed the object back, a person told to come closer who walked toward
+the robot's base instead of the object, one who did not leave the object alone when asked to
+step back); the runs use seeds from 7300 on, held out.
 ``HANDOVER_BENCH_PEOPLE_RUNS`` sets the count (default 200); the runs share the machine's
 cores (one process per core, lockstep, so each run is the same whatever the load).
 """
@@ -37,7 +40,7 @@ from app.runner import TICK_PERIOD_S, board
 from app.scenario import Scenario, parse_scenario
 from hardware.profile import load_profile
 
-FIRST_SEED = 7100
+FIRST_SEED = 7300
 BANDS_M = (0.0, 0.1, 0.2, 0.4, 0.8, math.inf)
 HEAD = {"skull and forehead", "face", "neck"}
 HAND_AT_OBJECT_M = 0.12

@@ -22,7 +22,8 @@ FLOOR_Z_M = -0.75  # the floor, below the table top (z = 0)
 SHOULDER_HEIGHT, SHOULDER_OUT_M, HIP_HEIGHT = 0.82, 0.19, 0.50  # of the height; m; of it
 ABOVE_TABLE_M = 0.2  # an object lifted less than this (to be weighed) is not offered yet
 STEP_BACK_M = 0.3
-COME_CLOSER_M = 0.4
+LEFT_ALONE_M = 0.10
+CLOSER_M = 0.45  # asked to come closer: this far from the object, body to object
 EDGE_M = 0.03  # how close to its edge a person stands
 HAND_SPEED_MPS = 0.6
 WALK_SPEED_MPS = 1.0
@@ -66,6 +67,10 @@ class SimulatedHuman:
         self._seen_at = 0.0
         self._pull_origin: np.ndarray | None = None
         self._pulled_back = False
+        self._seen: list[tuple[np.ndarray, np.ndarray]] = []
+        # asked to step back while reaching: the object is left alone until the robot moves
+        # it on (LEFT_ALONE_M from where it was)
+        self._left_at: np.ndarray | None = None
 
     def facing(self) -> np.ndarray:
         f = -self.body[:2] / max(np.linalg.norm(self.body[:2]), 1e-6)
@@ -90,14 +95,16 @@ class SimulatedHuman:
             self.come_closer()
 
     def come_closer(self) -> bool:
-        """Walk ``COME_CLOSER_M`` toward the robot, stopping at the table's edge."""
-        if not self.config.steps_back_when_asked:
+        """Walk to ``CLOSER_M`` from the object the robot holds up (the highest one), or as
+        near as the table lets them (if this person does what they are asked)."""
+        if not self.config.steps_back_when_asked or not self._seen:
             return False
-        toward = -self.body[:2] / max(float(np.linalg.norm(self.body[:2])), 1e-6)
-        x, y = self.body[:2] + COME_CLOSER_M * toward
+        held = max(self._seen, key=lambda o: o[0][2])[0]
+        away = self.body[:2] - held[:2]
+        x, y = held[:2] + away / max(float(np.linalg.norm(away)), 1e-6) * CLOSER_M
         (x0, x1), (y0, y1) = TABLE_FOOTPRINT
         if x0 - EDGE_M < x < x1 + EDGE_M and y0 - EDGE_M < y < y1 + EDGE_M:
-            if self.body[0] > x1:  # at the far edge: up to it
+            if self.body[0] > x1:  # at the far edge: along it
                 x = x1 + EDGE_M
             else:  # at a side
                 y = (y1 + EDGE_M) if self.body[1] > 0 else (y0 - EDGE_M)
@@ -105,9 +112,13 @@ class SimulatedHuman:
         return True
 
     def step_back(self) -> bool:
-        """Step ``STEP_BACK_M`` away from the robot (if this person does when asked)."""
+        """Step ``STEP_BACK_M`` away from the robot, the hand withdrawn, and leave the object
+        the robot holds alone from now on (if this person does what they are asked)."""
         if not self.config.steps_back_when_asked:
             return False
+        if self.phase in (Phase.WAITING, Phase.REACHING, Phase.HOVERING):
+            self._left_at = self._seen[self.target_object][0].copy()
+            self.phase, self._still_since = Phase.IDLE, None
         away = self.body[:2] / max(float(np.linalg.norm(self.body[:2])), 1e-6)
         self.walk_to(tuple(self.body[:2] + STEP_BACK_M * away))
         return True
@@ -126,9 +137,10 @@ class SimulatedHuman:
     def hand_closed(self) -> bool:
         return self.phase == Phase.HOLDING
 
-    def update(self, t: float, dt: float, objects: list[tuple[np.ndarray, np.ndarray, bool]]
+    def update(self, t: float, dt: float, objects: list[tuple[np.ndarray, np.ndarray]]
                ) -> None:
         """Advance by ``dt``. ``objects``: (middle position, linear velocity) of each."""
+        self._seen = objects
         if self.walk_target is not None:
             step = self.walk_target - self.body
             dist = np.linalg.norm(step)
@@ -155,6 +167,9 @@ class SimulatedHuman:
                 self.phase = Phase.HOLDING if self.config.takes_object else Phase.HOVERING
                 self._pull_origin, self._pulled_back = self.hand.copy(), False
         elif self.phase == Phase.HOVERING:
+            if not self._presented(objects[self.target_object]):  # it is taken away again
+                self.phase, self._still_since = Phase.IDLE, None
+                return
             pos = objects[self.target_object][0]
             self._move_hand(pos + 0.02 * self.facing_from(pos), dt, HAND_SPEED_MPS)
         elif self.phase == Phase.HOLDING:
@@ -185,6 +200,10 @@ class SimulatedHuman:
         return self.can_take(pos) and bool(np.linalg.norm(vel) < STILL_SPEED_MPS * 2)
 
     def _look_for_presented(self, t: float, objects) -> None:
+        if self._left_at is not None:
+            if min(np.linalg.norm(pos - self._left_at) for pos, _ in objects) < LEFT_ALONE_M:
+                return
+            self._left_at = None
         for i, (pos, vel) in enumerate(objects):
             if self.can_take(pos) and np.linalg.norm(vel) < STILL_SPEED_MPS:
                 if self._still_since is None or self.target_object != i:
