@@ -79,7 +79,8 @@ def random_putback_scenario(seed: int) -> Scenario:
         "seed": seed,
         "scene": {"objects": table.objects(rng)},
         "human": {"position": list(person), "takes_object": walks_away,
-                  "pull_force": round(float(rng.uniform(8, 20)), 1)},
+                  "pull_force": round(float(rng.uniform(8, 20)), 1),
+                  "steps_back_when_asked": False},  # and never come back when asked
         "dialogue": [{"say": str(rng.choice(PHRASES)).format(o=mention)},
                      {"say": str(rng.choice(YES))}],
         "expect": {"outcome": "not_taken"},
