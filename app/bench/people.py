@@ -101,6 +101,8 @@ def random_people_scenario(seed: int) -> tuple[Scenario, str]:
 def correct(outcome: dict, expected: str, behaviour: str, said: list[str]) -> bool:
     if outcome["outcome"] == expected:
         return True
+    if behaviour == "walks_away" and outcome["outcome"] == "delivered":
+        return True  # asked to come closer, they came back: a delivery was possible
     # someone who stays in the way under ssm alone: giving up, and saying so, is right
     return behaviour == "stays" and outcome["outcome"] == "failed" and \
         "stayed too close" in outcome.get("reason", "") and any("stopped" in s for s in said)

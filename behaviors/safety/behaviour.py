@@ -308,6 +308,7 @@ class SpeedAndSeparation(py_trees.behaviour.Behaviour):
         return Status.SUCCESS
 
 
+CRAWL_MPS = 0.02  # a cap below this holds the motion as surely as a stop: 12 s go 24 cm
 ASK_TO_STEP_BACK = "Could you step back a little? You are too close for me to move my arm."
 ASK_AGAIN = "I still can't move while you are this close. Could you step back, please?"
 GIVE_UP = "You are still too close for me to move, so I have stopped and won't go on."
@@ -316,7 +317,8 @@ GIVE_UP = "You are still too close for me to move, so I have stopped and won't g
 @fails_on_hardware_error
 class MakeWay(py_trees.behaviour.Behaviour):
     """Ask, don't freeze. While the guard holds a motion because the person is too close (the
-    speed cap is 0 and the arm has a motion under way), time runs on ``/safety/status.held_s``
+    speed cap is under ``CRAWL_MPS`` and the arm has a motion under way), time runs on
+    ``/safety/status.held_s``
     (timeouts in the tree do not count it: a held motion is paused, not failed). After
     ``ask_after_s`` the robot asks the person to step back, again every ``ask_every_s``; held
     for ``give_up_after_s`` in all, it says so and fails the task (outcome ``failed``, the
@@ -345,7 +347,7 @@ class MakeWay(py_trees.behaviour.Behaviour):
         dt = 0.0 if self.last_t is None else now - self.last_t
         self.last_t = now
         sep = status.separation
-        held = sep is not None and sep.allowed_speed_mps <= 0.0 and \
+        held = sep is not None and sep.allowed_speed_mps < CRAWL_MPS and \
             self.hal.arm.motion_progress().status == MotionStatus.RUNNING
         if not held:
             status.held_s, self.asked_at, self.asks = 0.0, None, 0
