@@ -9,8 +9,7 @@ import numpy as np
 import py_trees
 from py_trees.common import Access, Status
 
-from behaviors.grasp.behaviour import ACTIVE_KEY as GRASP_KEY
-from behaviors.grasp.behaviour import EXECUTION_KEY
+from behaviors.grasp.behaviour import ACTIVE_KEY as GRASP_KEY, EXECUTION_KEY
 from behaviors.handover.pose import PFL_CLEARANCE_M, choose_handover_position, within_reach
 from behaviors.safety.separation import HELD_RADIUS_M, ssm_params
 from behaviors.safety.ssm import protective_distance
@@ -71,9 +70,9 @@ class ComputeHandoverPose(py_trees.behaviour.Behaviour):
                                            ssm_params(limits, kwargs["tick_period_s"]))
             self.keep_m = standing + HELD_RADIUS_M + LINK_RADIUS_M + SSM_MARGIN_M
 
-    def _middle_below_tcp(self, tcp_z: float) -> float:
+    def _middle_below_tcp(self) -> float:
         """How far the held object's middle hangs below the TCP: from the grasp that holds
-        it and the object's height as perceived (none known: the TCP's height now)."""
+        it and the object's height as perceived (0 when either is unknown)."""
         grasp = self.board.get(GRASP_KEY) if self.board.exists(GRASP_KEY) else None
         target = self.board.get("/task/target") if self.board.exists("/task/target") else None
         if grasp is None or target is None:
@@ -92,7 +91,7 @@ class ComputeHandoverPose(py_trees.behaviour.Behaviour):
             return Status.FAILURE
         height = human.height_m or self.separation.person_height_m
         shown = choose_handover_position(human.body_position, height, self.separation.floor_z_m,
-                                         self._middle_below_tcp(current[2, 3]), self.keep_m)
+                                         self._middle_below_tcp(), self.keep_m)
         position = shown.position
         yaw = float(np.arctan2(current[1, 0], current[0, 0]))
         pose = current.copy()
