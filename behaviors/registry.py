@@ -43,7 +43,7 @@ from behaviors.grasp.execute import (
     SettleAndTare,
     Weigh,
 )
-from behaviors.handover.behaviour import ComputeHandoverPose, HandOver, OpenGripper
+from behaviors.handover.behaviour import ComputeHandoverPose, HandOver, OpenGripper, TakenHold
 from behaviors.motion import TARGETS, MoveArm
 from behaviors.perception.behaviour import Perceive
 from behaviors.safety.behaviour import (
@@ -388,6 +388,12 @@ SPECS = (
              keys=(Key("pose", "/handover/pose", "out", "np.ndarray[4x4]"),
                    Key("grasp", "/grasp/active", "in", "Grasp", "the grasp that holds it"),
                    Key("target", "/task/target", "in", "DetectedObject"))),
+    NodeSpec("TakenHold", TakenHold, "Action",
+             "RUNNING until the person takes hold of the held object (their hand at it, the "
+             "wrist load away from its weight); beside a carry it stops the arm there",
+             params=(Param("pull_n", "double", 3.0, "load change that is a hold (N)"),
+                     Param("sustain_s", "double", 0.1, "for this long")),
+             keys=(EXECUTION_IN,)),
     NodeSpec("HandOver", HandOver, "Action",
              "presents the object and releases it only on the person's pull",
              params=(Param("take_timeout_s", "double", 10.0, "seconds to wait for the pull"),),

@@ -101,7 +101,7 @@ def dead_hal():
 # on an empty blackboard: nothing pressed; no attempt under way, so nothing to put down
 SUCCEED_WITHOUT_A_DEVICE = {"EmergencyStop", "NothingToPutDown", "MakeWay"}
 CALL_A_DEVICE_FIRST = {"ContactForceLimit", "SpeedAndSeparation", "Perceive", "Listen", "Say",
-                       "MoveArm", "ComputeHandoverPose", "HandOver", "OpenGripper",
+                       "MoveArm", "ComputeHandoverPose", "HandOver", "TakenHold", "OpenGripper",
                        "HoldingSomething"}
 
 

@@ -13,7 +13,10 @@
             <MoveArm name="Lift" target="above_grasp" dz="0.1" tolerance_m="0.015" />
             <MoveArm name="Rise to carry" target="carry_height" tolerance_m="0.03" height_m="0.3" />
             <ComputeHandoverPose name="Compute handover pose" />
-            <MoveArm name="Carry to the person" target="stored" pose="{/handover/pose}" speed_mps="0.5" tolerance_m="0.015" />
+            <Parallel name="Carry until taken" success_count="1" failure_count="1">
+              <MoveArm name="Carry to the person" target="stored" pose="{/handover/pose}" speed_mps="0.5" tolerance_m="0.015" />
+              <TakenHold name="Until you take hold" />
+            </Parallel>
           </Sequence>
           <Fallback name="Hand over or put back">
             <HandOver name="Hand over" />
@@ -429,6 +432,14 @@
       <input_port name="target" type="DetectedObject" default="{/task/target}" />
       <MetadataFields>
         <Metadata description="where to present the object: within the person's comfortable reach, between waist and chest, clear of their body" />
+      </MetadataFields>
+    </Action>
+    <Action ID="TakenHold">
+      <input_port name="pull_n" type="double" default="3">load change that is a hold (N)</input_port>
+      <input_port name="sustain_s" type="double" default="0.1">for this long</input_port>
+      <input_port name="execution" type="GraspExecution" default="{/grasp/execution}">the attempt under way and what its steps measured</input_port>
+      <MetadataFields>
+        <Metadata description="RUNNING until the person takes hold of the held object (their hand at it, the wrist load away from its weight); beside a carry it stops the arm there" />
       </MetadataFields>
     </Action>
     <Action ID="HandOver">

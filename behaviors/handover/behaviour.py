@@ -13,7 +13,7 @@ from behaviors.grasp.behaviour import ACTIVE_KEY as GRASP_KEY, EXECUTION_KEY
 from behaviors.handover.pose import PFL_CLEARANCE_M, choose_handover_position, within_reach
 from behaviors.safety.separation import HELD_RADIUS_M, ssm_params
 from behaviors.safety.ssm import protective_distance
-from behaviors.handover.release import PullDetector
+from behaviors.handover.release import PullDetector, first_sustained
 from behaviors.work import fails_on_hardware_error
 from hardware.fr3 import LINK_RADIUS_M
 from hardware.interfaces import HardwareError
@@ -105,6 +105,53 @@ class ComputeHandoverPose(py_trees.behaviour.Behaviour):
 
 
 @fails_on_hardware_error
+class TakenHold(py_trees.behaviour.Behaviour):
+    """SUCCESS once the person has taken hold of the held object: their hand at it and the
+    wrist load away from what the object weighed after the lift (``/grasp/execution``) by more
+    than a pull, for ``sustain_s``. RUNNING until then. Beside a motion (a parallel that ends on
+    the first success), it stops the carry when someone reaches for the object on its way, so
+    the arm never drags a person's hand; ``Hand over`` then sees the hold and lets go."""
+
+    def __init__(self, name: str = "Until you take hold", pull_n: float = 3.0,
+                 sustain_s: float = 0.1) -> None:
+        super().__init__(name)
+        self.pull_n, self.sustain_s = pull_n, sustain_s
+        self.board = self.attach_blackboard_client(name=name)
+        self.board.register_key(EXECUTION_KEY, access=Access.READ)
+        self.hal = None
+
+    def setup(self, **kwargs) -> None:
+        self.hal = kwargs["hal"]
+
+    def initialise(self) -> None:
+        execution = self.board.get(EXECUTION_KEY) if self.board.exists(EXECUTION_KEY) else None
+        self.weight_n = getattr(execution, "weight_n", None)
+        self.last_t = self.hal.now()
+        self.feedback_message = "carrying"
+
+    def update(self) -> Status:
+        times, forces = self.hal.ft_sensor.history(self.last_t - self.sustain_s)
+        if len(times):
+            self.last_t = float(times[-1])
+        if self.weight_n is None:
+            self.feedback_message = "the object was not weighed: a hold is left to Hand over"
+            return Status.RUNNING
+        away = np.abs(np.linalg.norm(forces, axis=1) - self.weight_n) > self.pull_n
+        if first_sustained(times, away, self.sustain_s) is None or not _hand_near(self.hal):
+            return Status.RUNNING
+        self.feedback_message = "you took hold of it: stopping here"
+        return Status.SUCCESS
+
+
+def _hand_near(hal) -> bool:
+    """The person's hand within ``HAND_NEAR_M`` of the TCP (true when no hand is tracked)."""
+    human = hal.human.human_state()
+    tcp = hal.arm.ee_pose()[:3, 3]
+    return human.hand_position is None or \
+        float(np.linalg.norm(human.hand_position - tcp)) < HAND_NEAR_M
+
+
+@fails_on_hardware_error
 class HandOver(py_trees.behaviour.Behaviour):
     """Present the held object and release it only when the F/T sensor shows the person
     pulling (or taking the load over) while their hand is at the object. The held load is
@@ -146,15 +193,9 @@ class HandOver(py_trees.behaviour.Behaviour):
             self.feedback_message = f"device fault while presenting: {exc}"
             return Status.FAILURE
 
-    def _hand_near(self) -> bool:
-        human = self.hal.human.human_state()
-        tcp = self.hal.arm.ee_pose()[:3, 3]
-        return human.hand_position is None or \
-            float(np.linalg.norm(human.hand_position - tcp)) < HAND_NEAR_M
-
-    def _release(self, crossing: float, message: str) -> Status:
+    def _release(self, crossing: float, message: str, early: bool = False) -> Status:
         self.hal.gripper.open()
-        self.crossing, self.opened_at = crossing, self.hal.now()
+        self.crossing, self.opened_at, self.early = crossing, self.hal.now(), early
         self.phase = "releasing"
         self.feedback_message = message
         return Status.RUNNING
@@ -177,9 +218,9 @@ class HandOver(py_trees.behaviour.Behaviour):
             self.phase = "waiting"
             weighed = self._weighed_n()
             if weighed is not None and abs(float(np.linalg.norm(held)) - weighed) > \
-                    self.detector.pull_threshold_n and self._hand_near():
+                    self.detector.pull_threshold_n and _hand_near(self.hal):
                 return self._release(now, f"you took hold of it already ({np.linalg.norm(held):.1f} N, "
-                                          f"it weighs {weighed:.1f} N): letting go")
+                                          f"it weighs {weighed:.1f} N): letting go", early=True)
         if self.phase == "waiting":
             times, forces = ft.history(self.last_t)
             if len(times):
@@ -188,8 +229,7 @@ class HandOver(py_trees.behaviour.Behaviour):
                 self.forces = np.concatenate((self.forces, forces))[-1000:]
             human = self.hal.human.human_state()
             tcp = self.hal.arm.ee_pose()[:3, 3]
-            hand_near = human.hand_position is None or \
-                np.linalg.norm(human.hand_position - tcp) < HAND_NEAR_M
+            hand_near = _hand_near(self.hal)
             crossing = self.detector.first_crossing(self.times, self.forces)
             if crossing is not None and hand_near:
                 return self._release(crossing, "you are pulling: letting go")
@@ -216,7 +256,8 @@ class HandOver(py_trees.behaviour.Behaviour):
             latency = (self.opened_at - self.crossing) * 1000.0
             self.board.set("/handover/result", HandoverResult(
                 True, round(latency, 1), self.crossing, self.opened_at, "taken"))
-            self.feedback_message = f"released {latency:.0f} ms after the pull"
+            self.feedback_message = "released: you had taken hold of it before it came to rest" \
+                if self.early else f"released {latency:.0f} ms after the pull"
             return Status.SUCCESS
         self.feedback_message = "opening"
         return Status.RUNNING

@@ -25,12 +25,17 @@ class PullDetector:
         held = float(np.linalg.norm(self.held_load))
         if held > 1.0:
             rise |= np.linalg.norm(forces, axis=1) < self.taken_over_fraction * held
-        start = None
-        for t, flag in zip(times, rise):
-            if not flag:
-                start = None
-            elif start is None:
-                start = t
-            if start is not None and t - start >= self.sustain_s:
-                return float(start)
-        return None
+        return first_sustained(times, rise, self.sustain_s)
+
+
+def first_sustained(times: np.ndarray, flags: np.ndarray, sustain_s: float) -> float | None:
+    """Time of the first sample of the first run of true ``flags`` lasting ``sustain_s``."""
+    start = None
+    for t, flag in zip(times, flags):
+        if not flag:
+            start = None
+        elif start is None:
+            start = t
+        if start is not None and t - start >= sustain_s:
+            return float(start)
+    return None

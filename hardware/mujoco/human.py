@@ -2,7 +2,8 @@
 robot asks them to, and takes an object the robot presents: one held still within their reach
 (``reach_m`` from the nearer shoulder), between their hip and head and clear above the table.
 After ``reach_delay_s`` the hand reaches for it, closes and pulls with up to ``pull_force_n``
-(or never closes, when ``takes_object`` is false).
+(or never closes, when ``takes_object`` is false). While it holds the object, the hand is on
+the object (where the fingers are) and the arm draws it back toward the body.
 
 The person only looks at what a person could see (the object's position and whether it is
 held still, up in the air, within reach) and hears what the robot says; it never reads the
@@ -66,6 +67,8 @@ class SimulatedHuman:
         self._still_since: float | None = None
         self._seen_at = 0.0
         self._pull_origin: np.ndarray | None = None
+        # while holding, the hand is on the object and the arm draws it toward ``pull_to``
+        self.pull_to: np.ndarray | None = None
         self._pulled_back = False
         self._seen: list[tuple[np.ndarray, np.ndarray]] = []
         # asked to step back while reaching: the object is left alone until the robot moves
@@ -166,6 +169,7 @@ class SimulatedHuman:
             if self._move_hand(grip_point, dt, HAND_SPEED_MPS):
                 self.phase = Phase.HOLDING if self.config.takes_object else Phase.HOVERING
                 self._pull_origin, self._pulled_back = self.hand.copy(), False
+                self.pull_to = self.hand.copy()
         elif self.phase == Phase.HOVERING:
             if not self._presented(objects[self.target_object]):  # it is taken away again
                 self.phase, self._still_since = Phase.IDLE, None
@@ -174,12 +178,15 @@ class SimulatedHuman:
             self._move_hand(pos + 0.02 * self.facing_from(pos), dt, HAND_SPEED_MPS)
         elif self.phase == Phase.HOLDING:
             pos = objects[self.target_object][0]
-            if self._pulled_back and np.linalg.norm(pos - self.hand) < FREE_M:
-                self._move_hand(self.carry_position(), dt, HAND_SPEED_MPS)  # it came free
+            if self._pulled_back and np.linalg.norm(pos - self.pull_to) < FREE_M:
+                self.pull_to = _towards(self.pull_to, self.carry_position(), HAND_SPEED_MPS * dt)
+                self.hand = self.pull_to.copy()  # it came free: carried to the chest
                 return
             back = self.body + np.array([0, 0, 0.25]) - self._pull_origin
-            back = back / max(np.linalg.norm(back), 1e-6) * PULL_BACK_M
-            self._pulled_back = self._move_hand(self._pull_origin + back, dt, PULL_SPEED_MPS)
+            back = self._pull_origin + back / max(np.linalg.norm(back), 1e-6) * PULL_BACK_M
+            self.pull_to = _towards(self.pull_to, back, PULL_SPEED_MPS * dt)
+            self._pulled_back = bool(np.array_equal(self.pull_to, back))
+            self.hand = pos + 0.02 * self.facing_from(pos)  # the fingers are on the object
 
     def facing_from(self, pos: np.ndarray) -> np.ndarray:
         d = self.body + np.array([0, 0, pos[2]]) - pos
@@ -189,7 +196,7 @@ class SimulatedHuman:
     def grip_force(self, obj_pos: np.ndarray, obj_vel: np.ndarray, weight_n: float) -> np.ndarray:
         """Force (N) the closed hand applies to the held object: a spring to the hand that
         carries the object's weight and pulls with at most ``pull_force_n``."""
-        pull = GRIP_STIFFNESS_N_PER_M * (self.hand - obj_pos) - GRIP_DAMPING * obj_vel
+        pull = GRIP_STIFFNESS_N_PER_M * (self.pull_to - obj_pos) - GRIP_DAMPING * obj_vel
         norm = np.linalg.norm(pull)
         if norm > self.config.pull_force_n:
             pull *= self.config.pull_force_n / norm
@@ -214,10 +221,14 @@ class SimulatedHuman:
         self._still_since = None
 
     def _move_hand(self, target: np.ndarray, dt: float, speed: float) -> bool:
-        step = target - self.hand
-        dist = np.linalg.norm(step)
-        if dist <= max(speed * dt, 0.002):
-            self.hand = target.copy()
-            return True
-        self.hand = self.hand + step / dist * speed * dt
-        return False
+        self.hand = _towards(self.hand, target, speed * dt)
+        return bool(np.array_equal(self.hand, target))
+
+
+def _towards(point: np.ndarray, target: np.ndarray, step_m: float) -> np.ndarray:
+    """``point`` moved ``step_m`` toward ``target`` (``target`` itself once within reach)."""
+    step = target - point
+    dist = float(np.linalg.norm(step))
+    if dist <= max(step_m, 0.002):
+        return target.copy()
+    return point + step / dist * step_m
