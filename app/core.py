@@ -155,9 +155,20 @@ class Run:
             if event.get("estop"):
                 press_estop(hal, SCENARIO_ESTOP)
                 self.event("estop", source="scenario")
+            elif "say" in event or "audio" in event:
+                self.interject(event)
             elif hal.world is not None:
                 hal.world.walk_human_to(tuple(event["human_to"]))
                 self.event("human_to", position=event["human_to"])
+
+    def interject(self, event: dict) -> None:
+        """The person says something out of turn: the speech input's stop spotter hears it
+        (a stop latches the e-stop at once). Recorded whatever it was."""
+        entry = {"say": event["say"]} if "say" in event else \
+            {"audio": str(self.scenario.audio_path(event))}
+        speech_in = self.hal.speech_in
+        stop = speech_in.interject(entry) if speech_in is not None else False
+        self.event("interjection", **entry, stop=stop)
 
     def event(self, kind: str, **data: Any) -> None:
         """An event line, after the safety events logged since the last tick (say, the stop

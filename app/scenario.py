@@ -85,6 +85,14 @@ class Person(Config):
     """steps back 0.3 m when the robot asks"""
 
 
+def _wav_exists(audio: str, info: ValidationInfo) -> str:
+    """An audio file named relative to the scenario file must be there."""
+    folder = (info.context or {}).get("folder")
+    if folder is not None and not (folder / audio).is_file():
+        raise ValueError(f"no such file {audio!r}")
+    return audio
+
+
 class Line(Config):
     """What the person says at one listen: one of say, audio, silent."""
 
@@ -97,13 +105,7 @@ class Line(Config):
     silent: Literal[True] | None = None
     """says nothing; the robot's listen times out"""
 
-    @field_validator("audio")
-    @classmethod
-    def _exists(cls, audio: str, info: ValidationInfo) -> str:
-        folder = (info.context or {}).get("folder")
-        if folder is not None and not (folder / audio).is_file():
-            raise ValueError(f"no such file {audio!r}")
-        return audio
+    _exists = field_validator("audio")(_wav_exists)
 
     @model_validator(mode="after")
     def _one_of(self):
@@ -113,19 +115,28 @@ class Line(Config):
 
 
 class Event(Config):
-    """At a sim time: the operator presses emergency stop, or the person walks."""
+    """At a sim time: the operator presses emergency stop, the person walks, or the person
+    says something out of turn (not an answer to a listen: the stop spotter hears it)."""
 
     model_config = ConfigDict(json_schema_extra={"oneOf": [
-        {"required": ["estop"]}, {"required": ["human_to"]}]})
+        {"required": ["estop"]}, {"required": ["human_to"]}, {"required": ["say"]},
+        {"required": ["audio"]}]})
 
     at: number(0, why="sim seconds from the start")
     estop: Literal[True] | None = None
     human_to: Standing | None = None
+    say: Text | None = None
+    """said out of turn, e.g. "stop" while the arm moves or the robot speaks"""
+    audio: Text | None = None
+    """the same as a WAV file, relative to the scenario file"""
+
+    _exists = field_validator("audio")(_wav_exists)
 
     @model_validator(mode="after")
     def _one_of(self):
-        if (self.estop is None) == (self.human_to is None):
-            raise ValueError("each event is {at: S, estop: true} or {at: S, human_to: [x, y]}")
+        if len(self.model_fields_set - {"at"}) != 1:
+            raise ValueError("each event is {at: S, estop: true}, {at: S, human_to: [x, y]}, "
+                             "{at: S, say: TEXT} or {at: S, audio: FILE}")
         return self
 
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import abc
 import enum
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -317,6 +318,15 @@ class SpeechInput(Device):
 
     def set_vocabulary(self, words: list[str]) -> None:
         """Words the recogniser should expect (objects on the table); optional."""
+
+    def on_stop(self, callback: Callable[[Heard], None]) -> None:
+        """Call ``callback(heard)`` whenever the stop spotter hears "stop": beside every
+        listen, and in what the person says between listens or over the robot's voice."""
+
+    def interject(self, entry) -> bool:
+        """The person says ``entry`` (text, ``{"say": ...}``, ``{"audio": path}``) out of
+        turn: it answers no listen, but the stop spotter hears it. True when it was a stop."""
+        return False
 
     def set_context(self, expecting: str | None) -> None:
         """What the dialogue just asked for, so the recogniser can expect those sentences:

@@ -168,18 +168,25 @@ async def test_typed_request_is_delivered(tmp_path):
 # ---------------------------------------------------------------- emergency stop
 
 
+async def reach_for_the_cup(pilot, app: HandoverConsole):
+    """The red cup asked for and confirmed, the run started: back once the arm moves toward
+    it. Returns the arm."""
+    await wait_for(pilot, lambda: app.state == "ready", what="the sim to connect")
+    await say(pilot, app, "bring me the red cup")
+    await say(pilot, app, "yes")
+    await pilot.press("f3")
+    arm = app.driver.session.hal.arm
+    await wait_for(pilot, lambda: statuses(app).get("Execute grasp") == "RUNNING"
+                   and arm.ee_speed() > 0.03, what="the arm to move")
+    return arm
+
+
 async def test_estop_mid_motion_halts_the_arm(tmp_path):
     """Real-time pacing, as the console runs by default: F1 while the arm reaches for the cup
     halts it in that very call; the tree reports the stop; a confirmed reset clears it."""
     app = make_app(tmp_path, pacing="realtime", rate=1.5)
     async with app.run_test(size=SMALL) as pilot:
-        await wait_for(pilot, lambda: app.state == "ready", what="the sim to connect")
-        await say(pilot, app, "bring me the red cup")
-        await say(pilot, app, "yes")
-        await pilot.press("f3")
-        arm = app.driver.session.hal.arm
-        await wait_for(pilot, lambda: statuses(app).get("Execute grasp") == "RUNNING"
-                       and arm.ee_speed() > 0.03, what="the arm to move")
+        arm = await reach_for_the_cup(pilot, app)
 
         # switching profile is refused while the arm moves
         app.switch_profile("sim")
@@ -217,6 +224,20 @@ async def test_estop_mid_motion_halts_the_arm(tmp_path):
         await wait_for(pilot, lambda: app.state == "ready", 30, "the reset")
         assert not app.driver.session.estop_latched
         assert board().get("/safety/estop") == ""
+
+
+async def test_stop_typed_while_the_arm_moves_stops_it_at_once(tmp_path):
+    """Nobody listens while the arm reaches for the cup: "stop" typed then is not kept for
+    the next question, the stop spotter hears it and the e-stop latches in that keypress."""
+    app = make_app(tmp_path)
+    async with app.run_test(size=SMALL) as pilot:
+        arm = await reach_for_the_cup(pilot, app)
+        await say(pilot, app, "stop")
+        assert arm.motion_progress().status == MotionStatus.STOPPED  # in the Enter handler
+        assert app.driver.session.estop_latched
+        await wait_for(pilot, lambda: app.state == "stopped", 30, "the stop to show")
+        assert board().get("/safety/estop") == 'the person said "stop"'
+        assert "STOPPED" in screen_text(app)
 
 
 async def test_estop_button_click_and_from_a_dialog(tmp_path):

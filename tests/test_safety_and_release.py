@@ -4,6 +4,7 @@ emergency-stop latch, on its own and at the end of a run."""
 from __future__ import annotations
 
 import dataclasses
+import shutil
 
 import numpy as np
 import pytest
@@ -228,26 +229,37 @@ def test_estop_latches_logs_and_never_raises_when_the_arm_does_not_answer():
     assert hal.arm.moves == 1
 
 
-def _with_estop(scenario, at: float):
-    return dataclasses.replace(scenario, events=({"at": at, "estop": True},))
-
-
 def test_an_estop_until_the_run_ends_is_recorded_and_aborts(tmp_path):
     """The defect: pressed during the final report (or the settling after it), the stop was
-    neither latched nor logged and the run reported delivered."""
+    neither latched nor logged and the run reported delivered. A "stop" the person says then
+    (typed, or a WAV the stop spotter hears) counts the same."""
     scenario = load_scenario(SHARED / "scenarios" / "delivered_red_cup.yaml")
     plain = run_scenario(scenario, load_profile("sim"), record_dir=tmp_path / "plain")
     assert plain["outcome"] == "delivered"
     report = next(line["t"] for line in read_record(plain["record"])
                   if line.get("event") == "dialogue" and line["data"]["stage"] == "Report")
-    for at in (report + 0.1, plain["sim_time_s"] - 0.2):
-        summary = run_scenario(_with_estop(scenario, round(at, 2)), load_profile("sim"),
-                               record_dir=tmp_path / f"at{at:.2f}")
-        assert summary["outcome"] == "aborted", (at, summary)
-        assert summary["reason"] == "emergency stop: operator (scenario event)"
+    stops = [(report + 0.1, {"estop": True}), (plain["sim_time_s"] - 0.2, {"estop": True}),
+             (report + 0.1, {"say": "stop"})]
+    if shutil.which("espeak-ng"):
+        from app.bench.dialogue import synthesize
+
+        synthesize("stop", tmp_path / "stop.wav", "en-us", 160)
+        stops.append((plain["sim_time_s"] - 0.2, {"audio": str(tmp_path / "stop.wav")}))
+    for i, (at, stop) in enumerate(stops):
+        event = {"at": round(at, 2), **stop}
+        summary = run_scenario(dataclasses.replace(scenario, events=(event,)),
+                               load_profile("sim"), record_dir=tmp_path / f"run{i}")
+        assert summary["outcome"] == "aborted", (event, summary)
         events = [line for line in read_record(summary["record"]) if line["type"] == "event"]
         kinds = [(e["event"], e.get("what") or e.get("source")) for e in events]
-        assert ("safety", "estop") in kinds and ("estop", "scenario") in kinds, at
+        assert ("safety", "estop") in kinds, event
+        if "estop" in stop:
+            assert summary["reason"] == "emergency stop: operator (scenario event)"
+            assert ("estop", "scenario") in kinds, event
+        else:
+            assert summary["reason"] == 'emergency stop: the person said "stop"'
+            said = next(e for e in events if e["event"] == "interjection")
+            assert said["stop"] is True, said
         assert events[-1]["event"] == "outcome" and events[-1]["outcome"] == "aborted"
 
 

@@ -56,7 +56,7 @@ def test_jitter_moves_objects_reproducibly(tmp_path):
     (lambda d: d["human"].update(pull_force="strong"), "expected a number"),
     (lambda d: d["expect"].update(outcome="success"), "'success' is not one of"),
     (lambda d: d.update(events=[{"at": 3, "teleport": True}]),
-     "events[0]: unknown key 'teleport' (allowed: at, estop, human_to)"),
+     "events[0]: unknown key 'teleport' (allowed: at, estop, human_to, say, audio)"),
     (lambda d: d.update(events=[{"at": 3}]), "events[0]: each event is {at: S, estop: true}"),
     (lambda d: d.update(events=[{"at": -1, "estop": True}]), "events[0].at: -1 is below"),
     (lambda d: d.update(dialogue=[{"shout": "hi"}]),

@@ -125,6 +125,46 @@ def test_text_backend_audio_entry(tmp_path) -> None:
     assert dev.poll().text == "typed"
 
 
+# ---------------------------------------------------------------- the stop spotter
+
+
+def test_a_typed_stop_is_heard_at_once_and_never_queued_as_an_answer() -> None:
+    dev = TextSpeechInput()
+    heard: list[Heard] = []
+    dev.on_stop(heard.append)
+    dev.connect()
+    dev.feed("stop")  # nobody listens: the robot is moving
+    assert [h.text for h in heard] == ["stop"] and dev.pending() == 0
+    dev.feed("yes")  # anything else waits for the next listen, as before
+    assert len(heard) == 1 and dev.pending() == 1
+    assert dev.interject({"say": "stop it now"}) and len(heard) == 2
+    assert not dev.interject({"say": "hello"}) and len(heard) == 2
+
+
+def _espeak_us(text: str, path: Path) -> Path:
+    from app.bench.dialogue import synthesize
+
+    synthesize(text, path, "en-us", 160)  # PocketSphinx's model is American English
+    return path
+
+
+@needs_espeak
+def test_a_spoken_stop_is_spotted_out_of_turn_and_beside_a_listen(tmp_path) -> None:
+    stop = _espeak_us("stop", tmp_path / "stop.wav")
+    request = _espeak_us("bring me the red cup", tmp_path / "request.wav")
+    dev = make_speech_input({"backend": "wav", "files": [str(stop)]})
+    heard: list[Heard] = []
+    dev.on_stop(heard.append)
+    dev.connect()
+    assert dev.interject({"audio": str(stop)}) and heard[-1].source == "stop spotter"
+    assert not dev.interject({"audio": str(request)}) and len(heard) == 1
+    dev.listen(5.0)  # the answer to a listen is "stop": spotted on the same audio
+    _wait(dev)
+    assert len(heard) == 2  # reported by poll, in the caller's thread
+    with pytest.raises(DeviceFault, match="missing.wav: no such file"):
+        dev.interject({"audio": str(tmp_path / "missing.wav")})
+
+
 # ---------------------------------------------------------------- bad WAV input
 
 

@@ -240,6 +240,38 @@ def test_contact_force_above_the_limit_stops_the_task(harness):
     assert h.hal.arm.ee_speed() < 0.01
 
 
+@pytest.mark.parametrize("stage", ["Listen", "Approach", "Carry to the person", "Report"])
+def test_a_stop_said_out_of_turn_at_any_stage_stops_the_arm_and_the_robot_s_voice(harness,
+                                                                                    stage):
+    """Nobody is listening for an answer (the robot asks, moves, carries, reports): the stop
+    spotter hears "stop" all the same, the e-stop latches in that call and the robot falls
+    silent."""
+    h = harness()
+    h.until(lambda: h.status(stage) == "RUNNING", 40)
+    if stage in ("Listen", "Report"):  # the robot is talking: the person speaks over it
+        h.until(lambda: not h.hal.speech_out.progress().done, 5)
+    assert h.hal.speech_in.interject({"say": "stop"})
+    assert h.hal.arm.motion_progress().status != MotionStatus.RUNNING
+    if stage in ("Listen", "Report"):
+        assert h.hal.speech_out.progress().interrupted
+    h.tick()
+    assert h.status("Emergency stop clear") == "FAILURE"
+    assert h.snap.root_status == "FAILURE"
+    estops = [e.message for e in h.board("/safety/status").events if e.kind == "estop"]
+    assert estops == ['the person said "stop"']
+    h.hal.advance(0.5)
+    assert h.hal.arm.ee_speed() < 0.01
+
+
+def test_words_said_out_of_turn_that_are_no_stop_change_nothing(harness):
+    h = harness()
+    h.until(lambda: h.status("Approach") == "RUNNING", 40)
+    for words in ("hello", "top shelf", "bring me the blue ball"):
+        assert not h.hal.speech_in.interject({"say": words})
+    h.until(lambda: h.runner.done, 60)
+    assert h.snap.root_status == "SUCCESS"
+
+
 def step_up_to_the_arm(h: Harness, side_m: float = 0.25) -> None:
     h.until(lambda: h.status("Carry to the person") == "RUNNING", 60)
     tcp = h.hal.arm.ee_pose()[:3, 3]
@@ -271,6 +303,24 @@ def test_under_ssm_alone_a_person_beside_the_arm_pauses_it_and_it_resumes(harnes
     assert h.snap.root_status == "SUCCESS"
 
 
+def test_a_person_who_takes_hold_during_the_carry_stops_it_and_gets_it(harness):
+    """Beside the paused arm, the person reaches for the cup and takes hold: the carry stops
+    there (the arm never drags their hand to the planned pose) and the robot lets go."""
+    h = harness(collaboration=("ssm",))
+    step_up_to_the_arm(h, side_m=0.40)
+    h.until(lambda: h.ended("Until you take hold") == "SUCCESS", 20)
+    stopped_at = h.hal.arm.ee_pose()[:3, 3]
+    assert h.ended("Carry to the person") == "RUNNING"  # stopped, never reached
+    assert h.hal.world.human.hand_closed
+    h.until(lambda: h.ended("Hand over") == "SUCCESS", 3)
+    assert "you had taken hold of it" in h.last["Hand over"][1]
+    assert np.linalg.norm(h.hal.arm.ee_pose()[:3, 3] - stopped_at) < 0.03
+    h.hal.world.walk_human_to((0.35, 0.75))  # steps back with it, so the arm can go home
+    h.until(lambda: h.runner.done, 40)
+    assert h.snap.root_status == "SUCCESS"
+    assert h.board("/handover/result").taken
+
+
 def test_with_pfl_a_person_beside_the_arm_slows_it_to_the_contact_limited_speed(harness):
     h = harness()  # the sim profile allows ssm and pfl
     step_up_to_the_arm(h)
@@ -289,7 +339,11 @@ def test_a_person_who_stays_in_the_way_is_asked_to_step_back_then_the_task_gives
     """Ask, don't freeze: held 3 s, the robot asks; it asks again every 8 s; held 30 s, it
     says it has stopped and the task fails with the reason. The motion was paused all that
     time: its 12 s timeout never fired."""
-    h = harness(short_reach, collaboration=("ssm",))
+    def stays(d: dict) -> None:  # and never takes the object held beside them
+        short_reach(d)
+        d["human"]["takes_object"] = False
+
+    h = harness(stays, collaboration=("ssm",))
     step_up_to_the_arm(h, side_m=0.40)
     h.until(lambda: "protective stop" in h.feedback("Speed and separation"), 3)
     h.until(lambda: safety_events(h, "ask"), 4)

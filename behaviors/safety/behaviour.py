@@ -3,6 +3,7 @@ every tick; a FAILURE here invalidates the task (whose behaviours then stop thei
 
 from __future__ import annotations
 
+import contextlib
 import math
 from dataclasses import dataclass, field
 
@@ -95,6 +96,16 @@ def press_estop(hal, reason: str) -> str | None:
     return None
 
 
+def stop_spoken(hal, heard) -> None:
+    """The stop spotter heard "stop" (whenever it was said): the e-stop latches, then the
+    robot stops talking."""
+    press_estop(hal, f'the person said "{heard.text}"')
+    speech_out = getattr(hal, "speech_out", None)
+    if speech_out is not None:
+        with contextlib.suppress(HardwareError):
+            speech_out.interrupt()
+
+
 def clear_estop(hal) -> None:
     """The deliberate reset. Refused (CommandRejected) while the arm still moves."""
     if arm_moving(hal):
@@ -179,7 +190,8 @@ def latch_motion(hal) -> None:
 @fails_on_hardware_error
 class EmergencyStop(py_trees.behaviour.Behaviour):
     """FAILURE while the emergency stop is pressed (console, scenario event, or a spoken
-    "stop"); the arm was halted by whoever pressed it, and is halted again here."""
+    "stop"); the arm was halted by whoever pressed it, and is halted again here. Setting it up
+    connects the speech input's stop spotter to the stop, so "stop" counts at any moment."""
 
     def __init__(self, name: str = "Emergency stop clear") -> None:
         super().__init__(name)
@@ -187,7 +199,11 @@ class EmergencyStop(py_trees.behaviour.Behaviour):
         self.hal = None
 
     def setup(self, **kwargs) -> None:
-        self.hal = kwargs["hal"]
+        self.hal = hal = kwargs["hal"]
+        speech_in = getattr(hal, "speech_in", None)
+        if speech_in is not None:
+            with contextlib.suppress(HardwareError):  # a dead input says so when it listens
+                speech_in.on_stop(lambda heard: stop_spoken(hal, heard))
 
     def update(self) -> Status:
         if self.board.get("/safety/stop_requested") and not self.board.get("/safety/estop"):

@@ -1,7 +1,8 @@
 """SpeechInput backends: ``text`` (a queue), ``wav`` (WAV files) and ``microphone``.
 
 All follow the HAL contract: ``listen(timeout_s)`` starts and returns at once, ``poll()``
-returns the :class:`Heard` once there is one. Silence is reported, not hidden: when the timeout
+returns the :class:`Heard` once there is one. Beside every listen, and for what the person
+says out of turn (``interject``), a stop spotter listens for "stop" and calls ``on_stop``. Silence is reported, not hidden: when the timeout
 passes with nothing said, ``poll()`` returns ``Heard(text="", confidence=0.0,
 source="timeout")``. Time comes from ``clock`` (seconds), so a lockstep run can pass sim time.
 """
@@ -17,6 +18,7 @@ from typing import Any
 
 from hardware.audio.engines import Engine
 from hardware.audio.local import LocalDevice
+from hardware.audio.spotter import StopSpotter
 from hardware.audio.wavio import AudioFileError, read_wav
 from hardware.interfaces import (
     ConnectionFailed,
@@ -41,9 +43,40 @@ class _Base(LocalDevice, SpeechInput):
         self._result: Heard | None = None
         self._vocabulary: list[str] = []
         self._context: str | None = None
+        self._spotter = StopSpotter()
+        self._on_stop: Callable[[Heard], None] | None = None
 
     def _stop(self) -> None:
         self.cancel()
+
+    def on_stop(self, callback: Callable[[Heard], None]) -> None:
+        self._on_stop = callback
+
+    def interject(self, entry) -> bool:
+        self._check()
+        return self._stop_heard(self._spot(entry))
+
+    def _spot(self, entry) -> Heard | None:
+        """The stop spotter on an entry (text, ``{"say": ...}``, ``{"audio": path}`` or a
+        :class:`Heard`)."""
+        if isinstance(entry, Heard):
+            return self._spotter.in_text(entry.text)
+        if isinstance(entry, str):
+            return self._spotter.in_text(entry)
+        if isinstance(entry, dict) and "say" in entry:
+            return self._spotter.in_text(str(entry["say"]))
+        if isinstance(entry, dict) and "audio" in entry:
+            try:
+                pcm, _ = read_wav(entry["audio"])
+            except AudioFileError as exc:
+                raise DeviceFault(str(exc)) from None
+            return self._spotter.in_audio(pcm)
+        return None
+
+    def _stop_heard(self, heard: Heard | None) -> bool:
+        if heard is not None and self._on_stop is not None:
+            self._on_stop(heard)
+        return heard is not None
 
     def set_vocabulary(self, words: list[str]) -> None:
         self._vocabulary = list(words)
@@ -71,15 +104,20 @@ class _Base(LocalDevice, SpeechInput):
         """Capture and decode in a worker thread: ``capture()`` returns the 16 kHz PCM to
         decode, or a ``Heard`` (a timeout) to report as it is."""
         engine, vocab, context = self.engine, list(self._vocabulary), self._context
+        spotted: list[Heard] = []
 
         def job() -> Heard:
             pcm = capture()
             if isinstance(pcm, Heard):
                 return pcm
+            stop = self._spotter.in_audio(pcm)  # beside the recogniser, on the same audio
+            if stop is not None:
+                spotted.append(stop)
             self._prime(engine, vocab, context)
             return engine.recognize(pcm)
 
         self._worker = _Worker(job)
+        self._worker.spotted = spotted
 
     def _collect(self, worker: _Worker) -> Heard | None:
         """The result of a finished decoding ``worker`` (its error as DeviceFault); None while
@@ -87,6 +125,8 @@ class _Base(LocalDevice, SpeechInput):
         if worker.thread.is_alive():
             return None
         self._worker = None
+        for stop in worker.spotted:  # reported here, in the caller's thread and tick
+            self._stop_heard(stop)
         if isinstance(worker.error, AudioFileError):
             raise DeviceFault(str(worker.error))
         if worker.error is not None:
@@ -127,7 +167,11 @@ class TextSpeechInput(_Base):
         self._listening = False
 
     def feed(self, entry) -> None:
-        """Add an utterance (thread-safe; the console's input box calls this)."""
+        """Add an utterance (thread-safe; the console's input box calls this). A stop is not
+        queued for the next listen: the stop spotter hears it at once."""
+        if isinstance(entry, (str, Heard)) or (isinstance(entry, dict) and "say" in entry):
+            if self._stop_heard(self._spot(entry)):
+                return
         with self._lock:
             self._queue.append(entry)
 
@@ -218,6 +262,7 @@ class _Worker:
         self.result: Heard | None = None
         self.error: Exception | None = None
         self.cancelled = False
+        self.spotted: list[Heard] = []  # stops the spotter heard in the same audio
         self.thread = threading.Thread(target=self._run, args=(fn,), daemon=True)
         self.thread.start()
 
