@@ -86,6 +86,8 @@ def test_help_is_available_for_each_command():
     ("putback", "HANDOVER_BENCH_PUTBACK_BATCHES", "sim:loud",
      "HANDOVER_BENCH_PUTBACK_BATCHES lists batches from sim:quiet, sim:hog, franka_sim:quiet"),
     ("people", "HANDOVER_BENCH_PEOPLE_RUNS", "0", "HANDOVER_BENCH_PEOPLE_RUNS must be a whole"),
+    ("people", "HANDOVER_BENCH_PEOPLE_MODES", "ssm,fast",
+     "HANDOVER_BENCH_PEOPLE_MODES='ssm,fast': modes are ssm_pfl, ssm_only, zones"),
 ])
 def test_a_nonsense_bench_setting_is_one_message_and_exit_2(bench, variable, value, says):
     import os

@@ -7,8 +7,10 @@ from __future__ import annotations
 import math
 import subprocess
 import sys
+import types
 from pathlib import Path
 
+import numpy as np
 import pytest
 import yaml
 
@@ -115,6 +117,36 @@ def test_bench_people_generates_people_outside_the_table_near_enough_and_of_ever
     assert seen == {"still", "walks_up", "crosses", "walks_away", "never_takes",
                     "beside_arm", "stays"}
     assert random_people_scenario(7003)[0] == random_people_scenario(7003)[0]
+
+
+def test_bench_people_baseline_is_the_zone_rule_the_guard_had_before_iso_15066():
+    """The baseline's speeds by the person's distance to the TCP: full beyond the social
+    zone, reduced in the personal one, a stop in the intimate one unless presenting; the gap
+    it reports stays the SSM monitor's (every link and the held object)."""
+    from app.bench.people import ZoneRule
+    from behaviors.safety.separation import SeparationMonitor
+    from hardware.interfaces import HumanState
+
+    limits = load_profile("sim").safety
+    tcp = np.eye(4)
+    tcp[:3, 3] = [0.5, 0.0, 0.3]
+    arm = types.SimpleNamespace(ee_pose=lambda: tcp)
+    presenting = [False]
+    rule = ZoneRule(SeparationMonitor(limits, 0.02), types.SimpleNamespace(arm=arm),
+                    lambda: presenting[0])
+    q = np.array([0.0, -0.3, 0.0, -2.2, 0.0, 2.0, 0.8])
+
+    def speed(x: float) -> float:
+        human = HumanState(np.array([x, 0.0, 0.0]), None, False, 0.0, 1.75)
+        sep = rule.measure(human, q, True)
+        assert sep.mode == "zones" and sep.protective_m is not None
+        return sep.allowed_speed_mps
+
+    assert speed(0.5 + limits.social_m + 0.1) == limits.max_tcp_speed_mps
+    assert speed(0.5 + limits.personal_m - 0.05) == limits.reduced_tcp_speed_mps
+    assert speed(0.5 + limits.intimate_m - 0.05) == 0.0
+    presenting[0] = True
+    assert speed(0.5 + limits.intimate_m - 0.05) == pytest.approx(0.1)
 
 
 @pytest.mark.parametrize("comes", [True, False])

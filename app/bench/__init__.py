@@ -56,10 +56,12 @@ def on_own_address(profile, host: str) -> None:
                 device[key] = value.replace(home, host)
 
 
-def play_recorded(profile, scenario, record_dir, watch=None) -> tuple[dict, list[str], str]:
+def play_recorded(profile, scenario, record_dir, watch=None, prepare=None
+                  ) -> tuple[dict, list[str], str]:
     """One lockstep run of ``scenario`` on ``profile`` (already the run's profile), with a
-    record in ``record_dir``; ``watch(snap, hal)`` after each tick. The scored outcome, what
-    the robot said, and the record's path; the record is closed whatever happens."""
+    record in ``record_dir``; ``prepare(run)`` before the first tick, ``watch(snap, hal)``
+    after each. The scored outcome, what the robot said, and the record's path; the record is
+    closed whatever happens."""
     from app.core import Run, open_hal, open_record
 
     record = open_record(Path(record_dir), scenario, scenario.seed, profile.name)
@@ -69,6 +71,8 @@ def play_recorded(profile, scenario, record_dir, watch=None) -> tuple[dict, list
     try:
         hal = open_hal(profile, scenario, scenario.seed, lockstep=True)
         run = Run(hal, scenario, record=record)
+        if prepare is not None:
+            prepare(run)
         out = run.play(None if watch is None else lambda snap: watch(snap, hal))
         said = list(getattr(hal.speech_out, "spoken", []))
     finally:

@@ -3,8 +3,10 @@ of our own: the person anywhere along the table's free sides (its far edge and b
 0.2 to 2 m from the objects, 1.50 to 1.95 m tall with a reach of 0.55 to 0.80 m, still or
 walking up, across the far edge or away at a random moment, some who never take the object,
 some who step in beside the arm, some who do not step back when asked. Each scenario runs
-on ``sim`` twice in the same bench: with the profile's modes (ssm and pfl) and with ssm alone
-(the conservative mode lab profiles start with), so that one is the other's baseline.
+on ``sim`` three times in the same bench: with the profile's modes (ssm and pfl), with ssm
+alone (the conservative mode lab profiles start with), and under the zone policy the guard had
+before ISO/TS 15066 (``zones``, the baseline: fixed zones by the person's distance to the TCP,
+a protective stop in the intimate zone unless the arm is presenting).
 
 Figures per mode: correct outcomes (delivered, or ``not_taken`` for someone who never takes
 it or walks away, or ``failed`` with its reason said aloud for someone who stays in the way),
@@ -17,7 +19,8 @@ Seeds 7000-7299 are the tuning half (7100-7119 showed three faults of the simula
 a hovering hand that followed the object back, a person told to come closer who walked toward
 the robot's base instead of the object, one who did not leave the object alone when asked to
 step back); the runs use seeds from 7300 on, held out.
-``HANDOVER_BENCH_PEOPLE_RUNS`` sets the count (default 200); the runs share the machine's
+``HANDOVER_BENCH_PEOPLE_RUNS`` sets the count (default 200), ``HANDOVER_BENCH_PEOPLE_MODES``
+the modes (comma-separated, default all three); the runs share the machine's
 cores (one process per core, lockstep, so each run is the same whatever the load).
 """
 
@@ -32,6 +35,7 @@ import time
 from pathlib import Path
 
 import numpy as np
+import py_trees
 
 from app.bench import Result, percentile, play_recorded, runs_from_env
 from app.bench.scenarios import PHRASES, YES, random_table
@@ -44,7 +48,48 @@ FIRST_SEED = 7300
 BANDS_M = (0.0, 0.1, 0.2, 0.4, 0.8, math.inf)
 HEAD = {"skull and forehead", "face", "neck"}
 HAND_AT_OBJECT_M = 0.12
-MODES = {"ssm_pfl": ("ssm", "pfl"), "ssm_only": ("ssm",)}
+MODES = {"ssm_pfl": ("ssm", "pfl"), "ssm_only": ("ssm",), "zones": ("ssm",)}
+
+
+class ZoneRule:
+    """The stop rule before issue 13, for the baseline: the horizontal distance from the
+    person's body to the TCP in the profile's fixed zones; full speed beyond the social zone,
+    falling linearly to the reduced speed at the personal zone, reduced in it, and in the
+    intimate zone a protective stop, or 0.1 m/s while ``Hand over`` runs. The gap, body region
+    and S_p it reports are the SSM monitor's, so the figures compare like with like."""
+
+    def __init__(self, monitor, hal, presenting) -> None:
+        self.monitor, self.hal, self.presenting = monitor, hal, presenting
+
+    def measure(self, human, q, holding):
+        sep = self.monitor.measure(human, q, holding)
+        limits = self.monitor.limits
+        full, reduced = limits.max_tcp_speed_mps, limits.reduced_tcp_speed_mps
+        if human is None or human.body_position is None:
+            return dataclasses.replace(sep, allowed_speed_mps=reduced, mode="zones",
+                                       reason="person not tracked: reduced speed")
+        tcp = self.hal.arm.ee_pose()[:3, 3]
+        d = float(np.linalg.norm(human.body_position[:2] - tcp[:2]))
+        if d >= limits.social_m:
+            speed = full
+        elif d >= limits.personal_m:
+            speed = reduced + (d - limits.personal_m) / (limits.social_m - limits.personal_m) \
+                * (full - reduced)
+        elif d >= limits.intimate_m:
+            speed = reduced
+        else:
+            speed = min(reduced, 0.1) if self.presenting() else 0.0
+        return dataclasses.replace(sep, allowed_speed_mps=speed, mode="zones",
+                                   reason=f"{d:.2f} m from the TCP: zone rule {speed:.2f} m/s")
+
+
+def use_zone_rule(run) -> None:
+    """The run's guard applies ``ZoneRule`` instead of ISO/TS 15066."""
+    nodes = list(run.runner.root.iterate())
+    guard = next(b for b in nodes if b.name == "Speed and separation")
+    hand_over = next(b for b in nodes if b.name == "Hand over")
+    guard.monitor = ZoneRule(guard.monitor, run.hal,
+                             lambda: hand_over.status == py_trees.common.Status.RUNNING)
 
 
 def _spot(rng: np.random.Generator) -> list[float]:
@@ -138,7 +183,8 @@ def run_one(seed: int, mode: str, record_dir: str) -> dict:
                 ticks["hand_off_release"] += 1
 
     wall = time.monotonic()
-    out, said, _ = play_recorded(profile, scenario, record_dir, watch)
+    out, said, _ = play_recorded(profile, scenario, record_dir, watch,
+                                 use_zone_rule if mode == "zones" else None)
     return {"seed": seed, "mode": mode, "behaviour": behaviour, "expected":
             scenario.expect_outcome, "outcome": out["outcome"], "reason": out.get("reason", ""),
             "correct": correct(out, scenario.expect_outcome, behaviour, said),
@@ -173,16 +219,31 @@ def summary(results: list[dict], limit_n: float) -> dict:
     return out
 
 
+def modes_from_env() -> list[str]:
+    """The modes ``HANDOVER_BENCH_PEOPLE_MODES`` names (all by default); BadInput for one
+    that is no mode."""
+    from app.errors import BadInput
+
+    text = os.environ.get("HANDOVER_BENCH_PEOPLE_MODES", ",".join(MODES))
+    modes = [m.strip() for m in text.split(",") if m.strip()]
+    unknown = [m for m in modes if m not in MODES]
+    if unknown or not modes:
+        raise BadInput(f"HANDOVER_BENCH_PEOPLE_MODES={text!r}: modes are "
+                       f"{', '.join(MODES)} (comma-separated)")
+    return modes
+
+
 def run() -> Result:
     count = runs_from_env("HANDOVER_BENCH_PEOPLE_RUNS", 200)
+    modes = modes_from_env()
     result = Result("people")
     limit = load_profile("sim").safety.max_contact_force_n
-    jobs = [(seed, mode) for seed in range(FIRST_SEED, FIRST_SEED + count) for mode in MODES]
+    jobs = [(seed, mode) for seed in range(FIRST_SEED, FIRST_SEED + count) for mode in modes]
     workers = max(1, os.cpu_count() or 1)
     done: list[dict] = []
     started = time.monotonic()
     with tempfile.TemporaryDirectory() as tmp:
-        print(f"people: {len(jobs)} runs ({count} scenarios x {len(MODES)} modes) on "
+        print(f"people: {len(jobs)} runs ({count} scenarios x {len(modes)} modes) on "
               f"{workers} processes ...", flush=True)
         ctx = multiprocessing.get_context("spawn")
         with ctx.Pool(workers, maxtasksperchild=20) as pool:
@@ -192,11 +253,13 @@ def run() -> Result:
                       f"{r['behaviour']}: {r['outcome']}{'' if r['correct'] else ' (WRONG)'}"
                       f" held {r['held_s']:.1f} s ({time.monotonic() - started:.0f} s so far)",
                       flush=True)
-    for mode in MODES:
+    for mode in modes:
         mine = sorted((r for r in done if r["mode"] == mode), key=lambda r: r["seed"])
         for key, value in summary(mine, limit).items():
             result.figures[f"{mode}_{key}"] = value
-    for mode in MODES:
+    for mode in modes:
+        if mode == "zones":
+            continue  # the baseline: its figures are there to compare, not goals
         result.goal(f"{mode}_correct_pct", ">=", 98.0)
         for figure in ("no_outcome", "over_force_limit", "releases_without_hand",
                        "head_inside_sp_ticks"):
