@@ -86,6 +86,8 @@ def test_help_is_available_for_each_command():
     ("putback", "HANDOVER_BENCH_PUTBACK_BATCHES", "sim:loud",
      "HANDOVER_BENCH_PUTBACK_BATCHES lists batches from sim:quiet, sim:hog, franka_sim:quiet"),
     ("people", "HANDOVER_BENCH_PEOPLE_RUNS", "0", "HANDOVER_BENCH_PEOPLE_RUNS must be a whole"),
+    ("dialogue", "HANDOVER_BENCH_DIALOGUE_HALF", "both",
+     "HANDOVER_BENCH_DIALOGUE_HALF='both': held_out or tuning"),
     ("people", "HANDOVER_BENCH_PEOPLE_MODES", "ssm,fast",
      "HANDOVER_BENCH_PEOPLE_MODES='ssm,fast': modes are ssm_pfl, ssm_only, zones"),
 ])

@@ -13,7 +13,13 @@ Figures:
   decode time / audio length;
 - the same engines on the first 36 commands in 3 voices outside the goal (``*_other_voices``),
   on speech outside the grammar (how often it comes out as a confident command, or as a yes),
-  and pocketsphinx without any dialogue context.
+  and pocketsphinx without any dialogue context;
+- voices and rooms it was not tuned on (``rooms_*``, app/bench/rooms.py): every English
+  espeak-ng voice with every variant, split in two by voice, the held-out half heard at random
+  rates and pitches in noise, reverberation, a telephone band and clipping: commands fully
+  right, confident wrong objects, stop recall and false stops, per condition
+  (``HANDOVER_BENCH_DIALOGUE_CLIPS``, default 440; ``HANDOVER_BENCH_DIALOGUE_HALF=tuning``
+  for the other half).
 Nothing is written to the repository: the audio lives in a temporary directory.
 """
 
@@ -250,8 +256,57 @@ def recognition(engines: dict[str, dict]) -> tuple[dict[str, dict], str]:
     return results, tool
 
 
+def rooms_settings() -> tuple[str, int]:
+    """Which half of the voices, and how many clips (BadInput naming a bad setting)."""
+    from app.bench import rooms, runs_from_env
+
+    return rooms.half_from_env(), runs_from_env("HANDOVER_BENCH_DIALOGUE_CLIPS", 440)
+
+
+def rooms_figures(result: Result, half: str, clips: int) -> None:
+    """The held-out voices (or the tuning half) in the rooms of ``acoustics.CONDITIONS``."""
+    from app.bench import rooms
+    from hardware.audio.engines import make_engine
+    from hardware.audio.spotter import StopSpotter
+
+    tuning, held_out = rooms.split(rooms.voices(), tuned=VOICES + OTHER_VOICES)
+    plan = rooms.clip_plan(command_set(), held_out if half == "held_out" else tuning, clips)
+    engine = make_engine("pocketsphinx", {"engine": "pocketsphinx", "table_only": True})
+    engine.warm_up()
+    rng = random.Random(0)
+    measured = rooms.measure(engine, StopSpotter(), plan, _meaning,
+                             lambda text: parse(text).intent, lambda text: _table(text, rng))
+    figures = result.figures
+    figures.update(rooms_half=half, rooms_voices_tuning=len(tuning),
+                   rooms_voices_held_out=len(held_out), rooms_clips=len(plan))
+    total = {k: 0.0 for k in next(iter(measured["per_condition"].values()))}
+    for name, row in measured["per_condition"].items():
+        for k, v in row.items():
+            total[k] += v
+        figures[f"rooms_{name}_command_pct"] = round(100.0 * row["right"] / max(1, row["total"]), 1)
+        figures[f"rooms_{name}_stop_recall"] = f"{row['stops_heard']}/{row['stops']}"
+        figures[f"rooms_{name}_false_stops"] = f"{row['false_stops']}/{row['other']}"
+    figures["rooms_command_pct"] = round(100.0 * total["right"] / max(1, total["total"]), 1)
+    figures["rooms_confident_wrong_object_pct"] = round(
+        100.0 * total["wrong_object"] / max(1, total["requests"]), 2)
+    figures["rooms_stop_recall_pct"] = round(
+        100.0 * total["stops_heard"] / max(1, total["stops"]), 1)
+    figures["rooms_false_stops"] = int(total["false_stops"])
+    figures["rooms_other_speech_s"] = round(total["other_s"], 1)
+    figures["rooms_false_stops_per_hour"] = round(
+        total["false_stops"] / max(total["other_s"], 1e-9) * 3600.0, 1)
+    figures["rooms_misheard"] = measured["misheard"]
+    result.goal("rooms_clean_command_pct", ">=", 97.0)
+    result.goal("rooms_reverb_0.6s_pink_10db_command_pct", ">=", 93.0)
+    result.goal("rooms_confident_wrong_object_pct", "<=", 0.5)
+    result.goal("rooms_stop_recall_pct", ">=", 99.5)
+    result.goal("rooms_false_stops_per_hour", "<=", 1.0)
+
+
 def run() -> Result:
-    """Measure everything: parser accuracy, then recognition of synthesised commands."""
+    """Measure everything: parser accuracy, then recognition of synthesised commands, then
+    voices and rooms it was not tuned on."""
+    half, clips = rooms_settings()
     result = Result("dialogue")
     figures = result.figures
     dev = next((p for p in DEV_FILES if p.is_file()), None)
@@ -303,6 +358,8 @@ def run() -> Result:
     if f"{chosen}_command_accuracy_pct" in figures:
         result.goal(f"{chosen}_command_accuracy_pct", ">=", 95.0)
         result.goal(f"{chosen}_decode_rtf", "<", 0.1)
+    if "recognition_error" not in figures:
+        rooms_figures(result, half, clips)
     return result
 
 
