@@ -101,3 +101,12 @@ def test_every_condition_is_heard_equally_often_and_the_plan_repeats_from_its_se
         heard = acoustics.condition(speech_like(), name, np.random.default_rng(0),
                                     [speech_like(0.5, 9)])
         assert heard.dtype == np.int16 and len(heard) == len(speech_like())
+
+
+def test_the_dialogue_bench_finds_the_checkout_s_utterance_files():
+    """It looked under app/ since the benches moved there, and stopped with FileNotFoundError."""
+    from app.bench.dialogue import DEV_FILES, EXTRA_FILE, parser_accuracy
+
+    assert EXTRA_FILE.is_file() and any(p.is_file() for p in DEV_FILES)
+    right, total = parser_accuracy(EXTRA_FILE)
+    assert total > 50 and right / total >= 0.95
