@@ -43,7 +43,13 @@ from behaviors.grasp.execute import (
     SettleAndTare,
     Weigh,
 )
-from behaviors.handover.behaviour import ComputeHandoverPose, HandOver, OpenGripper, TakenHold
+from behaviors.handover.behaviour import (
+    ComputeHandoverPose,
+    HandOver,
+    OpenGripper,
+    PersonMoved,
+    TakenHold,
+)
 from behaviors.motion import TARGETS, MoveArm
 from behaviors.perception.behaviour import Perceive
 from behaviors.safety.behaviour import (
@@ -396,10 +402,18 @@ SPECS = (
              keys=(EXECUTION_IN,)),
     NodeSpec("HandOver", HandOver, "Action",
              "presents the object and releases it only on the person's pull",
-             params=(Param("take_timeout_s", "double", 10.0, "seconds to wait for the pull"),),
+             params=(Param("take_timeout_s", "double", 10.0, "seconds to wait for the pull"),
+                     Param("re_present", "bool", False, "end (reason moved) when the person "
+                           "moved to where a new presentation reaches them")),
              keys=(Key("result", "/handover/result", "out", "HandoverResult"),
                    Key("outcome", "/task/outcome", "out", "str", "not_taken on a timeout"),
-                   EXECUTION_IN)),
+                   EXECUTION_IN,
+                   Key("grasp", "/grasp/active", "in", "Grasp", "the grasp that holds it"),
+                   Key("target", "/task/target", "in", "DetectedObject"))),
+    NodeSpec("PersonMoved", PersonMoved, "Condition",
+             "SUCCESS when the last presentation ended because the person moved to where a "
+             "new one reaches them",
+             keys=(Key("result", "/handover/result", "in", "HandoverResult"),)),
     NodeSpec("OpenGripper", OpenGripper, "Action", "opens the gripper"),
     NodeSpec("HoldingSomething", HoldingSomething, "Condition",
              "SUCCESS when the gripper holds an object"),

@@ -321,6 +321,28 @@ def test_a_person_who_takes_hold_during_the_carry_stops_it_and_gets_it(harness):
     assert h.board("/handover/result").taken
 
 
+def test_a_person_who_moves_while_it_is_carried_gets_it_presented_where_they_now_stand(harness):
+    """Planned for someone at the far edge; on the way they walk round to the table's side,
+    out of reach of that pose. Once they stand still the robot presents again where they
+    are, without asking them to come back, and lets go on their pull."""
+    def far_edge(d: dict) -> None:
+        d["human"]["position"] = [1.2, 0.3]
+
+    h = harness(far_edge)
+    h.until(lambda: h.status("Carry to the person") == "RUNNING", 60)
+    h.hal.world.walk_human_to((0.30, -0.75))
+    h.until(lambda: h.ended("Hand over") == "FAILURE", 30)
+    assert "you moved" in h.last["Hand over"][1]
+    h.until(lambda: h.runner.done, 40)
+    assert h.snap.root_status == "SUCCESS"
+    assert h.ended("They moved") == "SUCCESS" and h.ended("Hand over there") == "SUCCESS"
+    assert h.board("/handover/result").taken
+    assert not any("closer" in s for s in h.hal.speech_out.spoken)
+    body = h.hal.human.human_state().body_position
+    shown_at = h.board("/handover/pose")[:3, 3]
+    assert np.linalg.norm(shown_at[:2] - body[:2]) < 0.6  # presented at their side
+
+
 def test_with_pfl_a_person_beside_the_arm_slows_it_to_the_contact_limited_speed(harness):
     h = harness()  # the sim profile allows ssm and pfl
     step_up_to_the_arm(h)

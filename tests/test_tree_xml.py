@@ -182,8 +182,9 @@ def test_checking_leaves_no_blackboard_clients_behind():
     (PRODUCT.replace('target="home"', 'target="garage"', 1),
      ("port target: expected one of above_grasp, stored, home, rise, transit, pregrasp, grasp, "
       "backoff, withdraw, lift_clear, carry_height, over_spot, got 'garage'")),
-    (PRODUCT.replace('<HandOver name="Hand over" />', '<HandOver name="Hand over" colour="red" />'),
-     "port colour: unknown port; HandOver's ports: take_timeout_s, result, outcome"),
+    (PRODUCT.replace('<HandOver name="Hand over there" />',
+                     '<HandOver name="Hand over there" colour="red" />'),
+     "port colour: unknown port; HandOver's ports: take_timeout_s, re_present, result, outcome"),
     (PRODUCT.replace('<PlanGrasp name="Plan grasp" />',
                      '<PlanGrasp name="Plan grasp" target="{/task/other}" />'),
      "port target: the behaviour always uses {/task/target}"),

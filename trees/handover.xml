@@ -19,7 +19,16 @@
             </Parallel>
           </Sequence>
           <Fallback name="Hand over or put back">
-            <HandOver name="Hand over" />
+            <HandOver name="Hand over" re_present="true" />
+            <Sequence name="Present where they are now">
+              <PersonMoved name="They moved" />
+              <ComputeHandoverPose name="Where they are now" />
+              <Parallel name="Carry again until taken" success_count="1" failure_count="1">
+                <MoveArm name="Carry to where they are" target="stored" pose="{/handover/pose}" speed_mps="0.5" tolerance_m="0.015" />
+                <TakenHold name="Until you take hold there" />
+              </Parallel>
+              <HandOver name="Hand over there" />
+            </Sequence>
             <SubTree ID="PutBack" _autoremap="true" />
           </Fallback>
           <MoveArm name="Retreat home" target="home" />
@@ -444,13 +453,22 @@
     </Action>
     <Action ID="HandOver">
       <input_port name="take_timeout_s" type="double" default="10">seconds to wait for the pull</input_port>
+      <input_port name="re_present" type="bool" default="false">end (reason moved) when the person moved to where a new presentation reaches them</input_port>
       <output_port name="result" type="HandoverResult" default="{/handover/result}" />
       <output_port name="outcome" type="str" default="{/task/outcome}">not_taken on a timeout</output_port>
       <input_port name="execution" type="GraspExecution" default="{/grasp/execution}">the attempt under way and what its steps measured</input_port>
+      <input_port name="grasp" type="Grasp" default="{/grasp/active}">the grasp that holds it</input_port>
+      <input_port name="target" type="DetectedObject" default="{/task/target}" />
       <MetadataFields>
         <Metadata description="presents the object and releases it only on the person's pull" />
       </MetadataFields>
     </Action>
+    <Condition ID="PersonMoved">
+      <input_port name="result" type="HandoverResult" default="{/handover/result}" />
+      <MetadataFields>
+        <Metadata description="SUCCESS when the last presentation ended because the person moved to where a new one reaches them" />
+      </MetadataFields>
+    </Condition>
     <Action ID="OpenGripper">
       <MetadataFields>
         <Metadata description="opens the gripper" />

@@ -263,21 +263,22 @@ def rooms_settings() -> tuple[str, int]:
     return rooms.half_from_env(), runs_from_env("HANDOVER_BENCH_DIALOGUE_CLIPS", 440)
 
 
-def rooms_figures(result: Result, half: str, clips: int) -> None:
-    """The held-out voices (or the tuning half) in the rooms of ``acoustics.CONDITIONS``."""
+def rooms_figures(result: Result, half: str, clips: int, engine_name: str) -> None:
+    """The held-out voices (or the tuning half) in the rooms of ``acoustics.CONDITIONS``,
+    heard by the engine configuration ``engine_name``."""
     from app.bench import rooms
     from hardware.audio.engines import make_engine
     from hardware.audio.spotter import StopSpotter
 
     tuning, held_out = rooms.split(rooms.voices(), tuned=VOICES + OTHER_VOICES)
     plan = rooms.clip_plan(command_set(), held_out if half == "held_out" else tuning, clips)
-    engine = make_engine("pocketsphinx", {"engine": "pocketsphinx", "table_only": True})
+    engine = make_engine(engine_name, {"engine": engine_name, "table_only": True})
     engine.warm_up()
     rng = random.Random(0)
     measured = rooms.measure(engine, StopSpotter(), plan, _meaning,
                              lambda text: parse(text).intent, lambda text: _table(text, rng))
     figures = result.figures
-    figures.update(rooms_half=half, rooms_voices_tuning=len(tuning),
+    figures.update(rooms_engine=engine_name, rooms_half=half, rooms_voices_tuning=len(tuning),
                    rooms_voices_held_out=len(held_out), rooms_clips=len(plan))
     total = {k: 0.0 for k in next(iter(measured["per_condition"].values()))}
     for name, row in measured["per_condition"].items():
@@ -362,7 +363,7 @@ def run() -> Result:
         result.goal(f"{chosen}_command_accuracy_pct", ">=", 95.0)
         result.goal(f"{chosen}_decode_rtf", "<", 0.1)
     if "recognition_error" not in figures:
-        rooms_figures(result, half, clips)
+        rooms_figures(result, half, clips, chosen)
     return result
 
 

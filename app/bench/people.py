@@ -18,7 +18,9 @@ separation, and the speed the guard allowed in each separation band.
 Seeds 7000-7299 are the tuning half (7100-7119 showed three faults of the simulated person:
 a hovering hand that followed the object back, a person told to come closer who walked toward
 the robot's base instead of the object, one who did not leave the object alone when asked to
-step back); the runs use seeds from 7300 on, held out.
+step back). Seeds 7300-7499 were the held-out runs of two measurements, and their failures
+were then studied (a hold during the carry, a person who moved while it was carried): they
+are tuning seeds now, and the runs use seeds from 7500 on, held out.
 ``HANDOVER_BENCH_PEOPLE_RUNS`` sets the count (default 200), ``HANDOVER_BENCH_PEOPLE_MODES``
 the modes (comma-separated, default all three); the runs share the machine's
 cores (one process per core, lockstep, so each run is the same whatever the load).
@@ -44,7 +46,7 @@ from app.runner import TICK_PERIOD_S, board
 from app.scenario import Scenario, parse_scenario
 from hardware.profile import load_profile
 
-FIRST_SEED = 7300
+FIRST_SEED = 7500
 BANDS_M = (0.0, 0.1, 0.2, 0.4, 0.8, math.inf)
 HEAD = {"skull and forehead", "face", "neck"}
 HAND_AT_OBJECT_M = 0.12
@@ -87,9 +89,9 @@ def use_zone_rule(run) -> None:
     """The run's guard applies ``ZoneRule`` instead of ISO/TS 15066."""
     nodes = list(run.runner.root.iterate())
     guard = next(b for b in nodes if b.name == "Speed and separation")
-    hand_over = next(b for b in nodes if b.name == "Hand over")
-    guard.monitor = ZoneRule(guard.monitor, run.hal,
-                             lambda: hand_over.status == py_trees.common.Status.RUNNING)
+    hand_overs = [b for b in nodes if type(b).__name__ == "HandOver"]
+    guard.monitor = ZoneRule(guard.monitor, run.hal, lambda: any(
+        b.status == py_trees.common.Status.RUNNING for b in hand_overs))
 
 
 def _spot(rng: np.random.Generator) -> list[float]:
@@ -175,7 +177,8 @@ def run_one(seed: int, mode: str, record_dir: str) -> dict:
         if sep.region in HEAD and sep.protective_m is not None and \
                 sep.distance_m < sep.protective_m and moving > 0.01:
             ticks["head_inside"] += 1
-        if any(b.name == "Hand over" and "letting go" in b.feedback for b in snap.behaviours):
+        if any(b.name.startswith("Hand over") and "letting go" in b.feedback
+               for b in snap.behaviours):
             human = hal.human.human_state()
             tcp = hal.arm.ee_pose()[:3, 3]
             if human.hand_position is None or \

@@ -19,6 +19,9 @@ from hardware.fr3 import LINK_RADIUS_M
 from hardware.interfaces import HardwareError
 
 HAND_NEAR_M = 0.30  # the person's hand at the object: within its size of the TCP
+MOVED = "moved"  # HandoverResult.reason: out of reach, but a presentation where they are is not
+STILL_MPS, STILL_FOR_S = 0.1, 1.0  # a person who moves slower than this for this long stands
+RE_PRESENT_M = 0.10  # a presentation where they now are differs from this one by more
 TAKE_TIMEOUT_S = 10.0
 SETTLE_S = 0.3  # the arm settles before the held load is measured
 OPEN_WIDTH_M = 0.07
@@ -43,6 +46,34 @@ def _top_down(position: np.ndarray, yaw: float) -> np.ndarray:
     return pose
 
 
+def clearance_m(limits, tick_period_s: float) -> float:
+    """How far the held object stays from the person's body when presented: PFL's clearance,
+    or under ssm alone S_p of a standing arm plus the object's and the hand's radii."""
+    if limits.pfl:
+        return PFL_CLEARANCE_M
+    standing = protective_distance(0.0, limits.separation.person_speed_mps,
+                                   ssm_params(limits, tick_period_s))
+    return standing + HELD_RADIUS_M + LINK_RADIUS_M + SSM_MARGIN_M
+
+
+def middle_below_tcp(board) -> float:
+    """How far the held object's middle hangs below the TCP: from the grasp that holds it and
+    the object's height as perceived (0 when either is unknown)."""
+    grasp = board.get(GRASP_KEY) if board.exists(GRASP_KEY) else None
+    target = board.get("/task/target") if board.exists("/task/target") else None
+    if grasp is None or target is None:
+        return 0.0
+    return float(grasp.pose[2, 3] - target.height_m / 2)
+
+
+def presentation_for(hal, human, board, keep_m: float):
+    """Where to present to ``human`` (a HumanState with a body position) now."""
+    separation = hal.profile.safety.separation
+    return choose_handover_position(human.body_position, human.height_m or
+                                    separation.person_height_m, separation.floor_z_m,
+                                    middle_below_tcp(board), keep_m)
+
+
 @fails_on_hardware_error
 class ComputeHandoverPose(py_trees.behaviour.Behaviour):
     """Writes ``/handover/pose``: where this person takes the object comfortably (``pose``):
@@ -61,23 +92,7 @@ class ComputeHandoverPose(py_trees.behaviour.Behaviour):
 
     def setup(self, **kwargs) -> None:
         self.hal = kwargs["hal"]
-        limits = self.hal.profile.safety
-        self.separation = limits.separation
-        if limits.pfl:
-            self.keep_m = PFL_CLEARANCE_M
-        else:  # the held object and the hand's housing outside S_p of a standing arm
-            standing = protective_distance(0.0, self.separation.person_speed_mps,
-                                           ssm_params(limits, kwargs["tick_period_s"]))
-            self.keep_m = standing + HELD_RADIUS_M + LINK_RADIUS_M + SSM_MARGIN_M
-
-    def _middle_below_tcp(self) -> float:
-        """How far the held object's middle hangs below the TCP: from the grasp that holds
-        it and the object's height as perceived (0 when either is unknown)."""
-        grasp = self.board.get(GRASP_KEY) if self.board.exists(GRASP_KEY) else None
-        target = self.board.get("/task/target") if self.board.exists("/task/target") else None
-        if grasp is None or target is None:
-            return 0.0
-        return float(grasp.pose[2, 3] - target.height_m / 2)
+        self.keep_m = clearance_m(self.hal.profile.safety, kwargs["tick_period_s"])
 
     def update(self) -> Status:
         try:
@@ -89,9 +104,7 @@ class ComputeHandoverPose(py_trees.behaviour.Behaviour):
         if human.body_position is None:
             self.feedback_message = "the person is not tracked"
             return Status.FAILURE
-        height = human.height_m or self.separation.person_height_m
-        shown = choose_handover_position(human.body_position, height, self.separation.floor_z_m,
-                                         self._middle_below_tcp(), self.keep_m)
+        shown = presentation_for(self.hal, human, self.board, self.keep_m)
         position = shown.position
         yaw = float(np.arctan2(current[1, 0], current[0, 0]))
         pose = current.copy()
@@ -158,19 +171,28 @@ class HandOver(py_trees.behaviour.Behaviour):
     measured once the arm has settled; if it differs from what the object weighed after the
     lift (``/grasp/execution``), the person took hold before the arm came to rest, and that is
     their pull. FAILURE with ``/task/outcome = not_taken`` when nobody takes it within the
-    timeout: the gripper stays closed, so the tree can put the object back."""
+    timeout: the gripper stays closed, so the tree can put the object back.
 
-    def __init__(self, name: str = "Hand over", take_timeout_s: float = TAKE_TIMEOUT_S) -> None:
+    With ``re_present``, a person who has moved out of comfortable reach and stands still
+    where a new presentation would reach them ends it at once: FAILURE with
+    ``/handover/result.reason = "moved"`` and no outcome, so the tree presents again where they
+    are. Without it (or when no presentation reaches them) it asks them to come closer."""
+
+    def __init__(self, name: str = "Hand over", take_timeout_s: float = TAKE_TIMEOUT_S,
+                 re_present: bool = False) -> None:
         super().__init__(name)
         self.take_timeout_s = take_timeout_s
+        self.re_present = re_present
         self.board = self.attach_blackboard_client(name=name)
         for key in ("/handover/result", "/task/outcome"):
             self.board.register_key(key, access=Access.WRITE)
-        self.board.register_key(EXECUTION_KEY, access=Access.READ)
+        for key in (EXECUTION_KEY, GRASP_KEY, "/task/target"):
+            self.board.register_key(key, access=Access.READ)
         self.hal = None
 
     def setup(self, **kwargs) -> None:
         self.hal = kwargs["hal"]
+        self.keep_m = clearance_m(self.hal.profile.safety, kwargs["tick_period_s"])
 
     def _weighed_n(self) -> float | None:
         execution = self.board.get(EXECUTION_KEY) if self.board.exists(EXECUTION_KEY) else None
@@ -184,6 +206,7 @@ class HandOver(py_trees.behaviour.Behaviour):
         self.forces = np.zeros((0, 3))
         self.crossing: float | None = None
         self.asked_closer = False
+        self.still_since: tuple[float, np.ndarray] | None = None  # (time, where) they stand
         self.feedback_message = "presenting the object"
 
     def update(self) -> Status:
@@ -192,6 +215,19 @@ class HandOver(py_trees.behaviour.Behaviour):
         except HardwareError as exc:  # hold on to the object: never release on a fault
             self.feedback_message = f"device fault while presenting: {exc}"
             return Status.FAILURE
+
+    def _standing(self, body: np.ndarray, now: float) -> bool:
+        """The person has moved less than ``STILL_MPS`` for ``STILL_FOR_S``."""
+        if self.still_since is None or np.linalg.norm(body[:2] - self.still_since[1][:2]) > \
+                STILL_MPS * STILL_FOR_S:
+            self.still_since = (now, body.copy())
+        return now - self.still_since[0] >= STILL_FOR_S
+
+    def _reaches_elsewhere(self, human, tcp: np.ndarray) -> bool:
+        """A presentation for where the person now stands would be in their comfortable
+        reach, somewhere else than here."""
+        shown = presentation_for(self.hal, human, self.board, self.keep_m)
+        return shown.comfortable and float(np.linalg.norm(shown.position - tcp)) > RE_PRESENT_M
 
     def _release(self, crossing: float, message: str, early: bool = False) -> Status:
         self.hal.gripper.open()
@@ -242,6 +278,14 @@ class HandOver(py_trees.behaviour.Behaviour):
             floor = self.hal.profile.safety.separation.floor_z_m
             if human.body_position is not None and not within_reach(
                     human.body_position, tcp, height, floor):
+                standing = self._standing(human.body_position, now)
+                if self.re_present and standing and self._reaches_elsewhere(human, tcp):
+                    self.board.set("/handover/result", HandoverResult(False, reason=MOVED))
+                    self.feedback_message = "you moved: presenting it where you are now"
+                    return Status.FAILURE
+                if not standing:
+                    self.feedback_message = "out of comfortable reach: waiting for you to stop"
+                    return Status.RUNNING
                 if not self.asked_closer:
                     self.asked_closer = True
                     self._say(COME_CLOSER)
@@ -261,6 +305,25 @@ class HandOver(py_trees.behaviour.Behaviour):
             return Status.SUCCESS
         self.feedback_message = "opening"
         return Status.RUNNING
+
+
+class PersonMoved(py_trees.behaviour.Behaviour):
+    """SUCCESS when the last presentation ended because the person moved to where a new one
+    reaches them (``Hand over re_present``); FAILURE otherwise."""
+
+    def __init__(self, name: str = "They moved") -> None:
+        super().__init__(name)
+        self.board = self.attach_blackboard_client(name=name)
+        self.board.register_key("/handover/result", access=Access.READ)
+
+    def update(self) -> Status:
+        result = self.board.get("/handover/result") if self.board.exists("/handover/result") \
+            else None
+        if result is not None and result.reason == MOVED:
+            self.feedback_message = "you moved: presenting again"
+            return Status.SUCCESS
+        self.feedback_message = "nobody took it"
+        return Status.FAILURE
 
 
 @fails_on_hardware_error
