@@ -100,3 +100,26 @@ def test_a_nonsense_bench_setting_is_one_message_and_exit_2(bench, variable, val
     assert result.returncode == 2, result.stderr
     assert says in result.stderr and "Traceback" not in result.stderr
     assert result.stderr.count("\n") == 1 and result.stdout == ""
+
+
+def test_bench_json_is_one_object_a_line_with_progress_on_stderr(monkeypatch, capsys):
+    """cli.md's contract: ``bench --json`` prints one JSON object per benchmark on stdout; the
+    progress lines long benches print go to stderr."""
+    import argparse
+    import types
+
+    from app.bench import Result
+    from app.commands import bench
+
+    def run():
+        print("noisy 1/2 ...", flush=True)
+        result = Result("noisy")
+        result.figures["x"] = 1
+        return result
+
+    monkeypatch.setitem(sys.modules, "tests_noisy_bench", types.SimpleNamespace(run=run))
+    monkeypatch.setitem(bench.BENCHES, "noisy", "tests_noisy_bench")
+    assert bench.run(argparse.Namespace(names=["noisy"], json=True)) == 0
+    out, err = capsys.readouterr()
+    assert [json.loads(line)["figures"] for line in out.splitlines()] == [{"x": 1}]
+    assert "noisy 1/2 ..." in err

@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import contextlib
 import importlib
 import json
 import os
+import sys
 
 from app.bench import BENCHES
 from app.errors import BadInput
@@ -27,7 +29,9 @@ def run(args) -> int:
     netguard.install_guard()
     all_met = True
     for name in names:
-        result = importlib.import_module(BENCHES[name]).run().as_dict()
+        # with --json, stdout carries the JSON objects only: progress lines go to stderr
+        with contextlib.redirect_stdout(sys.stderr) if args.json else contextlib.nullcontext():
+            result = importlib.import_module(BENCHES[name]).run().as_dict()
         all_met &= all(g["met"] for g in result["goals"])
         if args.json:
             print(json.dumps(result), flush=True)
