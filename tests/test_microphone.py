@@ -224,3 +224,30 @@ def test_hw_check_without_an_audio_server_says_so(tmp_path, monkeypatch):
                             "(PulseAudio/PipeWire) running?")
     assert speech_in["seconds"] < 3 and elapsed < 60
     assert all(d["ok"] for name, d in report["devices"].items() if name != "speech_in")
+
+
+def test_a_stop_said_between_listens_is_spotted_on_the_open_microphone(mic, tmp_path):
+    """Nobody listens (the robot is moving): "stop" played into the microphone is heard by
+    the stop spotter within a second of the word's end (``paplay`` returns once the audio
+    has drained), and a listen afterwards still hears its answer. How often other speech
+    passes for a stop is ``bench dialogue``'s figure (rooms_false_stops), not this test's."""
+    stops: list[tuple[float, object]] = []
+    mic.on_stop(lambda heard: stops.append((time.monotonic(), heard)))
+    other, stop = tmp_path / "other.wav", tmp_path / "stop.wav"
+    _espeak("bring me the red cup", other)
+    _espeak("stop", stop)
+    time.sleep(0.5)
+    assert _play(stop).returncode == 0
+    said_at = time.monotonic()
+    while not stops and time.monotonic() - said_at < 5:
+        time.sleep(0.02)
+    assert stops, "the stop was not heard"
+    assert stops[0][0] - said_at < 1.0 and stops[0][1].source == "stop spotter"
+    mic.set_vocabulary(TABLE_WORDS)
+    mic.set_context("request")
+    mic.listen(10.0)
+    player = threading.Thread(target=lambda: (time.sleep(0.3), _play(other)))
+    player.start()
+    heard = _wait(mic, 30)
+    player.join(30)
+    assert heard.text == "bring me the red cup"

@@ -331,9 +331,16 @@ class MicrophoneSpeechInput(_Base):
     PortAudio device index, a substring of a device name, or None for the default input.
     Without PortAudio or an input device ``connect`` raises ConnectionFailed with the reason,
     so the caller can fall back to typed input; a device that stops delivering audio makes
-    ``poll()`` raise DeviceFault within seconds."""
+    ``poll()`` raise DeviceFault within seconds.
+
+    Between listens the microphone stays open for the stop spotter: every ``SPOT_HOP_S`` it
+    looks at the last ``SPOT_WINDOW_S`` of audio (when any of it is louder than the calibrated
+    energy threshold) and reports a stop through ``on_stop``, from its own thread."""
 
     name = "speech_in.microphone"
+    SPOT_WINDOW_S = 1.5
+    SPOT_HOP_S = 0.25
+    SPOT_REPEAT_S = 2.0  # one "stop" seen in overlapping windows is reported once
 
     def __init__(self, engine: Engine, device_index: int | str | None = None,
                  calibrate_s: float = 1.0, phrase_limit_s: float = 8.0,
@@ -348,6 +355,7 @@ class MicrophoneSpeechInput(_Base):
         self._recognizer = None
         self._worker: _Worker | None = None
         self._source = None  # the capture running for the current listen
+        self._between: tuple | None = None  # (source, thread) of the spotter between listens
 
     def connect(self) -> None:
         try:
@@ -368,6 +376,64 @@ class MicrophoneSpeechInput(_Base):
         self._warm_up_engine()
         self._sd, self._device, self._recognizer = sd, device, rec
         super().connect()
+        self._spot_between_listens()
+
+    def _stop(self) -> None:
+        self._end_capture()
+        self._end_spotting()
+
+    def on_stop(self, callback: Callable[[Heard], None]) -> None:
+        super().on_stop(callback)
+        self._spot_between_listens()
+
+    def _spot_between_listens(self) -> None:
+        """Open the microphone for the stop spotter until the next listen (once someone
+        wants to hear of a stop)."""
+        if self._between is not None or not self._connected or self._on_stop is None:
+            return
+        from hardware.audio.capture import SoundDeviceSource
+
+        index, _, rate = self._device
+        source = SoundDeviceSource(self._sd, index, rate)
+        thread = threading.Thread(target=self._spot, args=(source, rate), daemon=True,
+                                  name="stop spotter")
+        self._between = (source, thread)
+        thread.start()
+
+    def _end_spotting(self) -> None:
+        if self._between is not None:
+            source, thread = self._between
+            self._between = None
+            source.stop()
+            thread.join(5.0)
+
+    def _spot(self, source, rate: int) -> None:
+        import numpy as np
+
+        hop = int(self.SPOT_HOP_S * rate)
+        hops: collections.deque = collections.deque(maxlen=round(self.SPOT_WINDOW_S /
+                                                                 self.SPOT_HOP_S))
+        last_stop = -float("inf")
+        try:
+            with source:
+                while True:
+                    chunk = np.frombuffer(source.read(hop), "<i2")
+                    hops.append(chunk)
+                    loud = max(float(np.sqrt(np.mean(h.astype(float) ** 2))) for h in hops)
+                    if loud < self._recognizer.energy_threshold:
+                        continue
+                    window = np.concatenate(hops)
+                    if rate != 16000:
+                        n = int(len(window) * 16000 / rate)
+                        window = np.interp(np.linspace(0, len(window) - 1, n),
+                                           np.arange(len(window)), window).astype(np.int16)
+                    heard = self._spotter.in_audio(window)
+                    now = time.monotonic()
+                    if heard is not None and now - last_stop > self.SPOT_REPEAT_S:
+                        last_stop = now
+                        self._stop_heard(heard)
+        except HardwareError:
+            return  # stopped for a listen, or the device went quiet: the next listen says so
 
     def read(self) -> dict:
         self._check()
@@ -377,7 +443,8 @@ class MicrophoneSpeechInput(_Base):
 
     def listen(self, timeout_s: float) -> None:
         self._check()
-        self.cancel()
+        self._end_capture()
+        self._end_spotting()  # one capture at a time: the listen's own spots beside it
         import speech_recognition as sr
 
         from hardware.audio.capture import SoundDeviceSource
@@ -401,9 +468,22 @@ class MicrophoneSpeechInput(_Base):
         self._check()
         if self._result is not None:
             return self._result
-        return None if self._worker is None else self._collect(self._worker)
+        if self._worker is None:
+            return None
+        try:
+            heard = self._collect(self._worker)
+        except HardwareError:
+            self._spot_between_listens()
+            raise
+        if heard is not None:
+            self._spot_between_listens()
+        return heard
 
     def cancel(self) -> None:
+        self._end_capture()
+        self._spot_between_listens()
+
+    def _end_capture(self) -> None:
         super().cancel()
         if self._source is not None:
             self._source.stop()  # the capture thread ends at its next read; its result is dropped
