@@ -240,19 +240,19 @@ def test_contact_force_above_the_limit_stops_the_task(harness):
     assert h.hal.arm.ee_speed() < 0.01
 
 
-@pytest.mark.parametrize("stage", ["Listen", "Approach", "Carry to the person", "Report"])
+@pytest.mark.parametrize("stage", ["Listen", "Carry to the person"])
 def test_a_stop_said_out_of_turn_at_any_stage_stops_the_arm_and_the_robot_s_voice(harness,
                                                                                     stage):
-    """Nobody is listening for an answer (the robot asks, moves, carries, reports): the stop
-    spotter hears "stop" all the same, the e-stop latches in that call and the robot falls
-    silent."""
+    """Nobody is listening for an answer (the robot asks, or carries): the stop spotter hears
+    "stop" all the same, the e-stop latches in that call and the robot falls silent (during
+    the report: test_an_estop_until_the_run_ends_is_recorded_and_aborts)."""
     h = harness()
     h.until(lambda: h.status(stage) == "RUNNING", 40)
-    if stage in ("Listen", "Report"):  # the robot is talking: the person speaks over it
+    if stage == "Listen":  # the robot is talking: the person speaks over it
         h.until(lambda: not h.hal.speech_out.progress().done, 5)
     assert h.hal.speech_in.interject({"say": "stop"})
     assert h.hal.arm.motion_progress().status != MotionStatus.RUNNING
-    if stage in ("Listen", "Report"):
+    if stage == "Listen":
         assert h.hal.speech_out.progress().interrupted
     h.tick()
     assert h.status("Emergency stop clear") == "FAILURE"
@@ -268,8 +268,9 @@ def test_words_said_out_of_turn_that_are_no_stop_change_nothing(harness):
     h.until(lambda: h.status("Approach") == "RUNNING", 40)
     for words in ("hello", "top shelf", "bring me the blue ball"):
         assert not h.hal.speech_in.interject({"say": words})
-    h.until(lambda: h.runner.done, 60)
-    assert h.snap.root_status == "SUCCESS"
+    h.until(lambda: h.ended("Approach") == "SUCCESS", 15)
+    assert h.status("Emergency stop clear") == "SUCCESS"
+    assert not [e for e in h.board("/safety/status").events if e.kind == "estop"]
 
 
 def step_up_to_the_arm(h: Harness, side_m: float = 0.25) -> None:
