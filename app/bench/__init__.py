@@ -96,6 +96,19 @@ def runs_from_env(name: str, default: int) -> int:
     return int(text)
 
 
+def choices_from_env(name: str, allowed, refusal: str) -> list[str]:
+    """The comma-separated choices the environment variable ``name`` lists (all of
+    ``allowed`` by default); BadInput with ``refusal`` (formatted with ``text`` and
+    ``allowed``) when it lists none or one that is not allowed."""
+    from app.errors import BadInput
+
+    text = os.environ.get(name, ",".join(allowed))
+    chosen = [c.strip() for c in text.split(",") if c.strip()]
+    if not chosen or any(c not in allowed for c in chosen):
+        raise BadInput(refusal.format(text=text, allowed=", ".join(allowed)))
+    return chosen
+
+
 def percentile(values, q: float) -> float:
     import numpy as np
 

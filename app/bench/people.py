@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 import py_trees
 
-from app.bench import Result, percentile, play_recorded, runs_from_env
+from app.bench import Result, choices_from_env, percentile, play_recorded, runs_from_env
 from app.bench.scenarios import PHRASES, YES, random_table
 from app.core import run_profile
 from app.runner import TICK_PERIOD_S, board
@@ -223,17 +223,10 @@ def summary(results: list[dict], limit_n: float) -> dict:
 
 
 def modes_from_env() -> list[str]:
-    """The modes ``HANDOVER_BENCH_PEOPLE_MODES`` names (all by default); BadInput for one
-    that is no mode."""
-    from app.errors import BadInput
-
-    text = os.environ.get("HANDOVER_BENCH_PEOPLE_MODES", ",".join(MODES))
-    modes = [m.strip() for m in text.split(",") if m.strip()]
-    unknown = [m for m in modes if m not in MODES]
-    if unknown or not modes:
-        raise BadInput(f"HANDOVER_BENCH_PEOPLE_MODES={text!r}: modes are "
-                       f"{', '.join(MODES)} (comma-separated)")
-    return modes
+    """The modes ``HANDOVER_BENCH_PEOPLE_MODES`` names (all by default)."""
+    return choices_from_env("HANDOVER_BENCH_PEOPLE_MODES", MODES,
+                            "HANDOVER_BENCH_PEOPLE_MODES={text!r}: modes are {allowed} "
+                            "(comma-separated)")
 
 
 def run() -> Result:

@@ -28,10 +28,16 @@ from pathlib import Path
 
 import numpy as np
 
-from app.bench import Result, on_own_address, percentile, play_recorded, runs_from_env
+from app.bench import (
+    Result,
+    choices_from_env,
+    on_own_address,
+    percentile,
+    play_recorded,
+    runs_from_env,
+)
 from app.bench.scenarios import PEOPLE, PHRASES, YES, random_table
 from app.core import run_profile
-from app.errors import BadInput
 from app.runner import board
 from app.scenario import Scenario, parse_scenario
 from hardware.franka.sim import free_loopback_host
@@ -46,12 +52,9 @@ BATCHES = ("sim:quiet", "sim:hog", "franka_sim:quiet", "franka_sim:hog")
 def batches() -> list[tuple[str, bool]]:
     """``HANDOVER_BENCH_PUTBACK_BATCHES`` (default all four) as (profile, hog) pairs;
     BadInput naming it when it lists something else."""
-    text = os.environ.get("HANDOVER_BENCH_PUTBACK_BATCHES", ",".join(BATCHES))
-    chosen = [b.strip() for b in text.split(",") if b.strip()]
-    unknown = [b for b in chosen if b not in BATCHES]
-    if unknown or not chosen:
-        raise BadInput(f"HANDOVER_BENCH_PUTBACK_BATCHES lists batches from "
-                       f"{', '.join(BATCHES)}, not {text!r}")
+    chosen = choices_from_env("HANDOVER_BENCH_PUTBACK_BATCHES", BATCHES,
+                              "HANDOVER_BENCH_PUTBACK_BATCHES lists batches from {allowed}, "
+                              "not {text!r}")
     return [(b.split(":")[0], b.endswith(":hog")) for b in chosen]
 
 
