@@ -238,12 +238,15 @@ def test_an_estop_until_the_run_ends_is_recorded_and_aborts(tmp_path):
     assert plain["outcome"] == "delivered"
     report = next(line["t"] for line in read_record(plain["record"])
                   if line.get("event") == "dialogue" and line["data"]["stage"] == "Report")
-    stops = [(report + 0.1, {"estop": True}), (plain["sim_time_s"] - 0.2, {"estop": True})]
+    settling = plain["sim_time_s"] - 0.2
+    stops = [(report + 0.1, {"estop": True})]
     if shutil.which("espeak-ng"):  # (a typed stop out of turn: the tick tests)
         from app.bench.dialogue import synthesize
 
         synthesize("stop", tmp_path / "stop.wav", "en-us", 160)
-        stops.append((report + 0.1, {"audio": str(tmp_path / "stop.wav")}))
+        stops.append((settling, {"audio": str(tmp_path / "stop.wav")}))
+    else:
+        stops.append((settling, {"estop": True}))
     for i, (at, stop) in enumerate(stops):
         event = {"at": round(at, 2), **stop}
         summary = run_scenario(dataclasses.replace(scenario, events=(event,)),

@@ -359,27 +359,31 @@ def test_with_pfl_a_person_beside_the_arm_slows_it_to_the_contact_limited_speed(
 
 
 def test_a_person_who_stays_in_the_way_is_asked_to_step_back_then_the_task_gives_up(harness):
-    """Ask, don't freeze: held 3 s, the robot asks; it asks again every 8 s; held 30 s, it
-    says it has stopped and the task fails with the reason. The motion was paused all that
-    time: its 12 s timeout never fired."""
+    """Ask, don't freeze: held 3 s, the robot asks; it asks again every 8 s; held for its
+    ``give_up_after_s`` (30 s in the tree, 20 s here to keep the suite short), it says it has
+    stopped and the task fails with the reason. The motion was paused all that time: its
+    12 s timeout never fired."""
     def stays(d: dict) -> None:  # and never takes the object held beside them
         short_reach(d)
         d["human"]["takes_object"] = False
 
     h = harness(stays, collaboration=("ssm",))
+    asking = next(b for b in h.runner.root.iterate() if b.name == "Ask, don't freeze")
+    assert asking.give_up_after_s == 30.0
+    asking.give_up_after_s = 20.0
     step_up_to_the_arm(h, side_m=0.40)
     h.until(lambda: "protective stop" in h.feedback("Speed and separation"), 3)
     h.until(lambda: safety_events(h, "ask"), 4)
     said = h.hal.speech_out.spoken
     assert said[-1] == ASK_TO_STEP_BACK
-    h.until(lambda: h.runner.done, 35)
+    h.until(lambda: h.runner.done, 25)
     assert h.snap.root_status == "FAILURE"
     assert h.ended("Ask, don't freeze") == "FAILURE"
     assert h.ended("Carry to the person") != "FAILURE" or "timed out" not in \
         h.last["Carry to the person"][1]
-    assert len(safety_events(h, "ask")) == 4  # at 3, 11, 19 and 27 s
+    assert len(safety_events(h, "ask")) == 3  # at 3, 11 and 19 s
     assert said[-1] == GIVE_UP and ASK_AGAIN in said
-    assert "stayed too close for 30 s" in h.board("/safety/status").gave_up
+    assert "stayed too close for 20 s" in h.board("/safety/status").gave_up
 
 
 def freeze(device, name: str) -> None:
@@ -436,8 +440,9 @@ def test_a_box_carried_back_past_a_bottle_clears_it(tmp_path):
     assert run["max_force_n"] < 20.0
 
 
+# (The stop during the report, when the arm is at rest: test_safety_and_release.py.)
 @pytest.mark.parametrize("stage", ["Confirm", "Approach", "Carry to the person", "Hand over",
-                                   "Retreat home", "Report"])
+                                   "Retreat home"])
 def test_an_estop_at_any_stage_is_latched_logged_and_stops_the_arm_on_that_tick(harness,
                                                                                stage):
     """Talking, moving at the object, carrying, presenting, going home, reporting: the stop

@@ -360,7 +360,9 @@ def test_timeout_runs_on_the_hal_clock(monkeypatch):
 # ---------------------------------------------------------------- an exported tree runs the same
 
 
-@pytest.mark.parametrize("name", ["delivered_red_cup", "declined", "estop"])
+# (The product tree is its XML file, which export writes back exactly, so a delivery run
+# here would repeat the acceptance scenario's; the short scenarios check the --tree path.)
+@pytest.mark.parametrize("name", ["declined", "estop"])
 def test_the_exported_tree_runs_the_same(name, tmp_path, capsys):
     exported = tmp_path / "exported.xml"
     assert cli(capsys, "tree", "export", "--out", str(exported))[0] == 0

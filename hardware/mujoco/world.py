@@ -365,14 +365,21 @@ class MujocoWorld:
         if not d.ncon:
             self.contact_force = 0.0
             return
-        total = np.zeros(3)
-        geoms = d.contact.geom[: d.ncon]
+        contact = d.contact  # (each attribute access builds a new view: read them once)
+        geoms = contact.geom
         robot1, robot2 = self.robot_geom[geoms[:, 0]], self.robot_geom[geoms[:, 1]]
-        f6 = np.zeros(6)
-        for i in np.nonzero(robot1 ^ robot2)[0]:
-            mujoco.mj_contactForce(self.model, d, int(i), f6)
-            frame = d.contact.frame[i].reshape(3, 3)
-            total += frame.T @ f6[:3] * (1.0 if robot2[i] else -1.0)
+        touching = np.nonzero(robot1 ^ robot2)[0]
+        if len(touching):
+            f6 = np.zeros(6)
+            local = np.empty((len(touching), 3))
+            for row, i in enumerate(touching):
+                mujoco.mj_contactForce(self.model, d, int(i), f6)
+                local[row] = f6[:3]
+            frames = contact.frame[touching].reshape(-1, 3, 3)
+            sign = np.where(robot2[touching], 1.0, -1.0)
+            total = np.einsum("kji,kj,k->i", frames, local, sign)
+        else:
+            total = np.zeros(3)
         self.external_force[:] = total
         self.contact_force = float(np.linalg.norm(total))
         self.max_contact_force = max(self.max_contact_force, self.contact_force)
