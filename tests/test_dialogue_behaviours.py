@@ -25,6 +25,7 @@ from behaviors.dialogue.behaviours import (
 )
 from hardware.audio.inputs import TextSpeechInput
 from hardware.audio.outputs import ConsoleSpeechOutput
+from hardware.interfaces import Heard
 from trees.dialogue import create_dialogue_subtree
 
 
@@ -382,3 +383,55 @@ def test_a_speech_input_without_set_context_still_works() -> None:
     confirm.tick_once()
     confirm.tick_once()
     assert confirm.status == Status.SUCCESS
+
+
+def doubtful(text: str, confidence: float = 0.3) -> Heard:
+    """What a recogniser heard without being sure of it."""
+    return Heard(text, confidence, 0.2, "cascade:doubtful")
+
+
+def test_a_request_heard_with_low_confidence_is_checked_before_it_is_acted_on() -> None:
+    bb = board([Obj("ball", "green"), Obj("ball", "blue")])
+    hal, clock = rig([doubtful("bring me the green ball"), "yes", "yes"])
+    tree = create_dialogue_subtree(timeout_s=5.0)
+    setup(tree, hal, clock)
+    tick_until_done(tree, clock)
+    assert tree.status == Status.SUCCESS
+    assert hal.speech_out.spoken[1:] == ["Did you say the green ball?",
+                                         "Shall I bring you the green ball?"]
+    assert bb.get(TARGET_KEY).color == "green"
+
+
+def test_a_check_answered_no_asks_for_the_request_again_and_a_sure_one_is_not_checked() -> None:
+    bb = board([Obj("ball", "green"), Obj("ball", "blue")])
+    hal, clock = rig([doubtful("bring me the green ball"), "no",
+                      Heard("the blue ball please", 0.9, 0.2, "cascade"), "yes"])
+    tree = create_dialogue_subtree(timeout_s=5.0)
+    setup(tree, hal, clock)
+    tick_until_done(tree, clock)
+    assert tree.status == Status.SUCCESS
+    assert hal.speech_out.spoken[1:] == ["Did you say the green ball?",
+                                         "Sorry. What would you like me to bring?",
+                                         "Shall I bring you the blue ball?"]
+    assert bb.get(TARGET_KEY).color == "blue"
+
+
+def test_a_correction_in_answer_to_the_check_replaces_the_request() -> None:
+    bb = board([Obj("ball", "green"), Obj("cup", "blue")])
+    hal, clock = rig([doubtful("bring me the green ball"), "no the blue cup", "yes"])
+    tree = create_dialogue_subtree(timeout_s=5.0)
+    setup(tree, hal, clock)
+    tick_until_done(tree, clock)
+    assert tree.status == Status.SUCCESS
+    assert hal.speech_out.spoken[-1] == "Shall I bring you the blue cup?"
+
+
+def test_checks_that_are_never_confirmed_end_the_task_after_max_turns() -> None:
+    bb = board([Obj("ball", "green")])
+    hal, clock = rig([doubtful("bring me the green ball"), "no"] * 4)
+    tree = create_dialogue_subtree(timeout_s=5.0)
+    setup(tree, hal, clock)
+    tick_until_done(tree, clock)
+    assert tree.status == Status.FAILURE
+    assert bb.get(OUTCOME_KEY) == "failed"
+    assert hal.speech_out.spoken.count("Did you say the green ball?") <= 3

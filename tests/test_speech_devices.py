@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import stat
 import time
 import wave
@@ -311,6 +312,8 @@ def test_say_out_without_espeak_is_bad_input(monkeypatch, cli, capsys, tmp_path)
     def no_espeak():
         raise ConnectionFailed("espeak-ng is not available; install espeak-ng")
 
+    which = shutil.which
+    monkeypatch.setattr(shutil, "which", lambda name: None if name == "espeak-ng" else which(name))
     monkeypatch.setattr(outputs_mod, "_pyttsx3_engine", no_espeak)
     assert cli(["say", "hello", "--out", str(tmp_path / "x.wav")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
@@ -671,3 +674,15 @@ def test_cascade_round_trip(tmp_path) -> None:
         heard = engine.recognize(pcm)
         assert heard.text == text and heard.confidence >= 0.5, heard
         assert heard.source.startswith("cascade:")
+
+
+def test_synthesised_speech_is_the_same_every_time_and_follows_the_rate(tmp_path) -> None:
+    """`handover say --out` uses the espeak-ng command line: the rate is applied at once, the
+    clip is whole, and the same text gives the same audio."""
+    if shutil.which("espeak-ng") is None:
+        pytest.skip("needs the espeak-ng command line")
+    a, b, slow = tmp_path / "a.wav", tmp_path / "b.wav", tmp_path / "slow.wav"
+    for path, rate in ((a, 175), (b, 175), (slow, 110)):
+        synthesize_wav("bring me the red cup please", path, voice="en-us", rate_wpm=rate)
+    assert a.read_bytes() == b.read_bytes()
+    assert read_wav(slow)[1] > 1.3 * read_wav(a)[1]

@@ -221,13 +221,14 @@
       </MetadataFields>
     </Action>
     <Action ID="Understand">
-      <input_port name="max_turns" type="int" default="3">replies before giving up</input_port>
+      <input_port name="max_turns" type="int" default="3">replies and checks before giving up</input_port>
       <input_port name="timeout_s" type="double" default="8">seconds to wait for an answer</input_port>
       <input_port name="reprompts" type="int" default="1">times to ask again after silence</input_port>
+      <input_port name="check_below" type="double" default="0.9">a request heard with less confidence is checked: did you say ...?</input_port>
       <input_port name="objects" type="list[DetectedObject]" default="{/perception/objects}">the objects on the table</input_port>
       <output_port name="stop_requested" type="bool" default="{/safety/stop_requested}">a spoken stop</output_port>
       <output_port name="turns" type="list[Turn]" default="{/dialogue/turns}">every turn, for the run record</output_port>
-      <output_port name="heard" type="Heard" default="{/dialogue/heard}">the last utterance</output_port>
+      <inout_port name="heard" type="Heard" default="{/dialogue/heard}">the last utterance</inout_port>
       <inout_port name="parse" type="Parse" default="{/dialogue/parse}">what the last utterance means</inout_port>
       <output_port name="context" type="DialogueContext" default="{/dialogue/context}">what was said before</output_port>
       <output_port name="resolution" type="Resolution" default="{/dialogue/resolution}">which object was meant</output_port>

@@ -28,7 +28,6 @@ from __future__ import annotations
 import importlib.util
 import random
 import shutil
-import subprocess
 import tempfile
 import time
 from dataclasses import dataclass
@@ -177,19 +176,12 @@ def _meaning(text: str) -> tuple:
 
 
 def synthesize(text: str, path: Path, voice: str, rate_wpm: int) -> str:
-    """Write ``text`` spoken by espeak-ng to ``path``; returns the tool used. The espeak-ng
-    command line is exact and repeatable; pyttsx3 (the fallback) applies voice and rate
-    asynchronously, so a clip can come out in the previous clip's rate, and it can drop the
-    end of a sentence: its audio differs from run to run."""
-    exe = shutil.which("espeak-ng")
-    if exe:
-        subprocess.run([exe, "-v", voice, "-s", str(rate_wpm), "-w", str(path), text],
-                       check=True, capture_output=True, timeout=60)
-        return "espeak-ng"
+    """Write ``text`` spoken to ``path``; returns the tool used (the espeak-ng command line,
+    or pyttsx3 without it: see ``synthesize_wav``)."""
     from hardware.audio.outputs import synthesize_wav
 
     synthesize_wav(text, path, voice=voice, rate_wpm=rate_wpm)
-    return "pyttsx3"
+    return "espeak-ng" if shutil.which("espeak-ng") else "pyttsx3"
 
 
 def _clips(commands, tmp: Path, tag: str) -> tuple[list, str]:
@@ -256,6 +248,19 @@ def recognition(engines: dict[str, dict]) -> tuple[dict[str, dict], str]:
     return results, tool
 
 
+def reliability(pairs: list[tuple[float, bool]], edges=(0.0, 0.2, 0.4, 0.6, 0.8, 1.01)
+                ) -> dict[str, str]:
+    """The reliability table of a confidence: per band, how many decodes it held and how
+    many of them were right (a calibrated confidence has about its band's share right)."""
+    table = {}
+    for lo, hi in zip(edges, edges[1:]):
+        band = [right for c, right in pairs if lo <= c < hi]
+        if band:
+            table[f"{lo:.1f}-{min(hi, 1.0):.1f}"] = (f"{sum(band)}/{len(band)} right "
+                                                     f"({100.0 * sum(band) / len(band):.0f} %)")
+    return table
+
+
 def rooms_settings() -> tuple[str, int]:
     """Which half of the voices, and how many clips (BadInput naming a bad setting)."""
     from app.bench import rooms, runs_from_env
@@ -290,12 +295,22 @@ def rooms_figures(result: Result, half: str, clips: int, engine_name: str) -> No
     figures["rooms_command_pct"] = round(100.0 * total["right"] / max(1, total["total"]), 1)
     figures["rooms_confident_wrong_object_pct"] = round(
         100.0 * total["wrong_object"] / max(1, total["requests"]), 2)
+    figures["rooms_checked_requests_pct"] = round(
+        100.0 * total["checked"] / max(1, total["requests"]), 1)
     figures["rooms_stop_recall_pct"] = round(
         100.0 * total["stops_heard"] / max(1, total["stops"]), 1)
-    figures["rooms_false_stops"] = int(total["false_stops"])
+    for way, row in measured["stops_by_way"].items():
+        figures[f"rooms_stop_recall_{way}"] = f"{row['stops_heard']}/{row['stops']}"
+    noise = measured["noise_only"]
+    noise_false = sum(n["false_stops"] for n in noise.values())
+    noise_s = sum(n["seconds"] for n in noise.values())
+    figures["rooms_false_stops_in_speech"] = int(total["false_stops"])
     figures["rooms_other_speech_s"] = round(total["other_s"], 1)
+    figures["rooms_false_stops_in_room_noise"] = int(noise_false)
+    figures["rooms_room_noise_s"] = round(noise_s, 1)
     figures["rooms_false_stops_per_hour"] = round(
-        total["false_stops"] / max(total["other_s"], 1e-9) * 3600.0, 1)
+        (total["false_stops"] + noise_false) / max(total["other_s"] + noise_s, 1e-9) * 3600.0, 1)
+    figures["rooms_reliability"] = reliability(measured["confidences"])
     figures["rooms_misheard"] = measured["misheard"]
     result.goal("rooms_clean_command_pct", ">=", 97.0)
     result.goal("rooms_reverb_0.6s_pink_10db_command_pct", ">=", 93.0)

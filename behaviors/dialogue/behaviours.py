@@ -57,6 +57,11 @@ OUTCOME_KEY = "/task/outcome"
 OBJECTS_KEY = "/perception/objects"
 
 DEFAULT_TIMEOUT_S = 8.0
+#: A request heard with less confidence than this is checked ("Did you say ...?") before it
+#: is acted on. The confidence is the recogniser's probability of having heard it right
+#: (``hardware/audio/engines.py``); typed text has 1. At 0.9, on the tuning voices and rooms,
+#: 0.4 % of requests were acted on with a wrong object and 36 % were checked.
+CHECK_BELOW = 0.9
 
 
 @dataclass
@@ -317,20 +322,32 @@ class Understand(_DialogueBehaviour):
     """Turn the last utterance into a target. A request that matches one object → SUCCESS with
     ``/dialogue/target``; several → SUCCESS with an ambiguous ``/dialogue/resolution`` (Clarify
     asks); none → says what is on the table, ``not_found``. Greetings, help and anything else
-    get a reply and another listen, up to ``max_turns`` times."""
+    get a reply and another listen, up to ``max_turns`` times.
+
+    A request heard with a confidence under ``check_below`` (the recogniser's probability
+    that it heard right) is checked first: "Did you say the green ball?". Yes: it stands; no:
+    "Sorry. What would you like me to bring?" (a turn); a new request in the answer replaces
+    it ("no, the blue ball")."""
 
     def __init__(self, name: str = "Understand", max_turns: int = 3,
                  timeout_s: float = DEFAULT_TIMEOUT_S, reprompts: int = 1,
-                 objects_key: str = OBJECTS_KEY) -> None:
+                 check_below: float = CHECK_BELOW, objects_key: str = OBJECTS_KEY) -> None:
         super().__init__(name, objects_key, timeout_s, reprompts)
         self.max_turns = max_turns
+        self.check_below = check_below
         self._turns_left = max_turns
         self._pending: Parse | None = None
+        self._confidence = 1.0  # of the pending utterance
+        self._checking: Parse | None = None  # the request "Did you say ...?" asks about
 
     def initialise(self) -> None:
         self.exchange = None
+        self.expecting = "request"
+        self._checking = None
         self._turns_left = self.max_turns
         self._pending = self._get(PARSE_KEY)
+        heard = self._get(HEARD_KEY)
+        self._confidence = 1.0 if heard is None else heard.confidence
         self.feedback_message = "understanding"
 
     def update(self) -> Status:
@@ -343,7 +360,14 @@ class Understand(_DialogueBehaviour):
             if not heard.text.strip():
                 self.feedback_message = "no request heard"
                 return self.outcome("declined")
-            self._pending = self.hear(heard)
+            answer, self._confidence = self.hear(heard), heard.confidence
+            checked, self._checking, self.expecting = self._checking, None, "request"
+            if checked is not None and answer.intent == "yes":
+                answer, self._confidence = checked, 1.0
+            elif checked is not None and answer.intent == "no":
+                return self._ask_again("Sorry. What would you like me to bring?",
+                                       "the check was answered no")
+            self._pending = answer
         p = self._pending
         if p is None:
             self.feedback_message = "nothing heard yet"
@@ -353,15 +377,31 @@ class Understand(_DialogueBehaviour):
         if p.intent == "cancel":
             self.feedback_message = "cancelled by the person"
             return self.outcome("declined", "Okay, never mind.")
+        if p.intent == "request" and self._confidence < self.check_below and (p.color or p.kind):
+            return self._check(p)
         if p.intent == "request":
             return self._resolve(p)
+        return self._ask_again(reply_to(p, self.objects()), f"replied to '{p.intent}'")
+
+    def _ask_again(self, reply: str, why: str) -> Status:
         if self._turns_left <= 0:
             self.feedback_message = f"no request after {self.max_turns} turns"
             return self.outcome("failed", "Sorry, I couldn't understand what you want.")
         self._turns_left -= 1
-        reply = reply_to(p, self.objects())
         self.new_exchange("Sorry, I didn't hear you.").start(reply)
-        self.feedback_message = f"replied to '{p.intent}', listening again"
+        self.feedback_message = f"{why}, listening again"
+        return Status.RUNNING
+
+    def _check(self, p: Parse) -> Status:
+        """"Did you say the green ball?": a request heard with low confidence."""
+        if self._turns_left <= 0:
+            self.feedback_message = f"no request after {self.max_turns} turns"
+            return self.outcome("failed", "Sorry, I couldn't understand what you want.")
+        self._turns_left -= 1
+        question = f"Did you say the {' '.join(w for w in (p.color, p.kind or 'one') if w)}?"
+        self._checking, self.expecting = p, "answer"
+        self.new_exchange("Sorry, I didn't hear you.").start(question)
+        self.feedback_message = f"checking (confidence {self._confidence:.2f}): {question}"
         return Status.RUNNING
 
     def _resolve(self, p: Parse) -> Status:

@@ -13,16 +13,19 @@
   alternatives (:mod:`hardware.audio.rescore`).
 - ``Online``: SpeechRecognition's web engines (e.g. Google); off unless a profile asks for it.
 
-Confidence is a validity grade, not a probability: the grammar decoder's scores are no
-confidence (it forces any speech onto some sentence). The cascade's whisper score is a better
-one (a doubtful answer gets 0.3, and a doubtful yes is not passed on), but the confirmation
-step is what makes acting on a misrecognition safe.
+The cascade's confidence is a calibrated probability of having heard right (``Cascade``);
+PocketSphinx's alone is a validity grade (0.8 valid, 0.6 valid after warping, 0.2 partial):
+the grammar decoder's scores are no confidence (it forces any speech onto some sentence). A
+request heard with low confidence is checked by the dialogue ("Did you say ...?"), and the
+confirmation step is what makes acting on a misrecognition safe.
 """
 
 from __future__ import annotations
 
+import json
 import time
 from collections.abc import Iterable
+from pathlib import Path
 
 import numpy as np
 
@@ -256,18 +259,33 @@ def fuzzy_vocabulary(text: str) -> str:
     return " ".join(out)
 
 
+CONFIDENCE_MODEL = Path(__file__).with_name("cascade_confidence.json")
+#: What the cascade's confidence is computed from (see ``Cascade.decode``).
+CONFIDENCE_FEATURES = ("whisper_mean", "slot_changed", "intent_changed", "grammar_valid",
+                       "grammar_first_try", "doubtful", "partial")
+
+
 class Cascade(Engine):
     """PocketSphinx proposes, whisper checks (:mod:`hardware.audio.rescore`): whisper scores
     the grammar's hypothesis by teacher forcing and corrects a colour, a kind or the intent
-    when it clearly hears another of the grammar's sentences. A sentence whisper finds
-    unlikely comes back doubtful (confidence 0.3), and a doubtful yes as nothing heard (the
-    dialogue asks again): a yes is what makes the robot act. Decode time is the sum."""
+    when it clearly hears another of the grammar's sentences. A doubtful yes comes back as
+    nothing heard (the dialogue asks again): a yes is what makes the robot act. Decode time
+    is the sum.
+
+    The confidence is a probability: P(intent and slots heard right), a logistic regression
+    on whisper's mean log-probability per token and on what each step did
+    (:data:`CONFIDENCE_FEATURES`), fitted on the tuning half of the bench's voices and rooms
+    by ``python -m app.bench.calibration`` (``cascade_confidence.json``). ``handover bench
+    dialogue`` shows its reliability table on the held-out half."""
 
     name = "cascade"
 
-    def __init__(self, grammar: PocketSphinxGrammar, verifier) -> None:
+    def __init__(self, grammar: PocketSphinxGrammar, verifier,
+                 confidence_model: str | Path = CONFIDENCE_MODEL) -> None:
         self.grammar = grammar
         self.verifier = verifier
+        self.confidence_model = Path(confidence_model)
+        self._calibration: tuple[np.ndarray, float] | None = None
 
     def set_vocabulary(self, words: Iterable[str]) -> None:
         self.grammar.set_vocabulary(words)
@@ -278,25 +296,51 @@ class Cascade(Engine):
     def warm_up(self) -> None:
         self.grammar.warm_up()
         self.verifier.scorer.load()
+        self._weights()
+
+    def _weights(self) -> tuple[np.ndarray, float]:
+        if self._calibration is None:
+            try:
+                model = json.loads(self.confidence_model.read_text())
+                weights = np.array([model["weights"][f] for f in CONFIDENCE_FEATURES], float)
+                self._calibration = (weights, float(model["bias"]))
+            except (OSError, ValueError, KeyError, TypeError) as exc:
+                raise ConnectionFailed(f"cascade: cannot read its confidence model "
+                                       f"{self.confidence_model}: {exc!r}") from None
+        return self._calibration
+
+    def confidence(self, features: np.ndarray) -> float:
+        weights, bias = self._weights()
+        return round(float(1.0 / (1.0 + np.exp(-(features @ weights + bias)))), 3)
 
     def recognize(self, pcm: np.ndarray) -> Heard:
+        return self.decode(pcm)[0]
+
+    def decode(self, pcm: np.ndarray) -> tuple[Heard, np.ndarray]:
+        """What was heard, and the features its confidence was computed from."""
         t0 = time.perf_counter()
         heard = self.grammar.recognize(pcm)
         g = self.grammar
         text = heard.text if heard.confidence >= 0.5 else ""
         verdict = self.verifier.verify(pcm, text, g.context, g.colors, g.kinds, g.table)
         elapsed = time.perf_counter() - t0
-        if verdict.text and in_grammar(verdict.text, g._regex) and _valid_command(verdict.text):
-            source = f"{self.name}:" + (f"whisper-{verdict.changed}" if verdict.changed
-                                         else "pocketsphinx")
-            if self.verifier.doubtful(verdict):
-                if parse_intent(verdict.text) == "yes":
-                    # A yes is the one answer that makes the robot act: one whisper doubts
-                    # is not passed on (the dialogue hears nothing and asks again).
-                    return Heard("", 0.0, elapsed, f"{source}:doubtful-yes:{verdict.text}")
-                return Heard(verdict.text, 0.3, elapsed, source + ":doubtful")
-            return Heard(verdict.text, 0.7 if verdict.changed else 0.8, elapsed, source)
-        return Heard(heard.text, min(heard.confidence, 0.2), elapsed, f"{self.name}:partial")
+        valid = bool(verdict.text) and in_grammar(verdict.text, g._regex) and \
+            _valid_command(verdict.text)
+        doubtful = valid and self.verifier.doubtful(verdict)
+        features = np.array([max(verdict.mean, -10.0), verdict.changed == "slot",
+                             verdict.changed == "intent", heard.confidence >= 0.5,
+                             heard.confidence >= 0.75, doubtful, not valid], float)
+        conf = self.confidence(features)
+        if not valid:
+            return Heard(heard.text, conf, elapsed, f"{self.name}:partial"), features
+        source = f"{self.name}:" + (f"whisper-{verdict.changed}" if verdict.changed
+                                     else "pocketsphinx")
+        if doubtful and parse_intent(verdict.text) == "yes":
+            # A yes is the one answer that makes the robot act: one whisper doubts is not
+            # passed on (the dialogue hears nothing and asks again).
+            return Heard("", 0.0, elapsed, f"{source}:doubtful-yes:{verdict.text}"), features
+        return Heard(verdict.text, conf, elapsed, source + (":doubtful" if doubtful else "")), \
+            features
 
 
 class Online(Engine):

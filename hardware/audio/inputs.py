@@ -18,6 +18,7 @@ from typing import Any
 
 from hardware.audio.engines import Engine
 from hardware.audio.local import LocalDevice
+from hardware.audio.spotter import HOP_S as SPOT_HOP_S
 from hardware.audio.spotter import StopSpotter
 from hardware.audio.wavio import AudioFileError, read_wav
 from hardware.interfaces import (
@@ -333,14 +334,12 @@ class MicrophoneSpeechInput(_Base):
     so the caller can fall back to typed input; a device that stops delivering audio makes
     ``poll()`` raise DeviceFault within seconds.
 
-    Between listens the microphone stays open for the stop spotter: every ``SPOT_HOP_S`` it
-    looks at the last ``SPOT_WINDOW_S`` of audio (when any of it is louder than the calibrated
-    energy threshold) and reports a stop through ``on_stop``, from its own thread."""
+    Between listens the microphone stays open for the stop spotter's stream
+    (:class:`~hardware.audio.spotter.StopStream`: a window every quarter second, when the
+    last quarter second was louder than the calibrated energy threshold); it reports a stop
+    through ``on_stop``, from its own thread."""
 
     name = "speech_in.microphone"
-    SPOT_WINDOW_S = 1.5
-    SPOT_HOP_S = 0.25
-    SPOT_REPEAT_S = 2.0  # one "stop" seen in overlapping windows is reported once
 
     def __init__(self, engine: Engine, device_index: int | str | None = None,
                  calibrate_s: float = 1.0, phrase_limit_s: float = 8.0,
@@ -410,27 +409,19 @@ class MicrophoneSpeechInput(_Base):
     def _spot(self, source, rate: int) -> None:
         import numpy as np
 
-        hop = int(self.SPOT_HOP_S * rate)
-        hops: collections.deque = collections.deque(maxlen=round(self.SPOT_WINDOW_S /
-                                                                 self.SPOT_HOP_S))
-        last_stop = -float("inf")
+        hop = int(SPOT_HOP_S * rate)
+        stream = self._spotter.stream()
         try:
             with source:
                 while True:
                     chunk = np.frombuffer(source.read(hop), "<i2")
-                    hops.append(chunk)
-                    loud = max(float(np.sqrt(np.mean(h.astype(float) ** 2))) for h in hops)
-                    if loud < self._recognizer.energy_threshold:
-                        continue
-                    window = np.concatenate(hops)
+                    loud = float(np.sqrt(np.mean(chunk.astype(float) ** 2)))
                     if rate != 16000:
-                        n = int(len(window) * 16000 / rate)
-                        window = np.interp(np.linspace(0, len(window) - 1, n),
-                                           np.arange(len(window)), window).astype(np.int16)
-                    heard = self._spotter.in_audio(window)
-                    now = time.monotonic()
-                    if heard is not None and now - last_stop > self.SPOT_REPEAT_S:
-                        last_stop = now
+                        n = int(len(chunk) * 16000 / rate)
+                        chunk = np.interp(np.linspace(0, len(chunk) - 1, n),
+                                          np.arange(len(chunk)), chunk).astype(np.int16)
+                    heard = stream.feed(chunk, loud >= self._recognizer.energy_threshold)
+                    if heard is not None:
                         self._stop_heard(heard)
         except HardwareError:
             return  # stopped for a listen, or the device went quiet: the next listen says so

@@ -75,9 +75,30 @@ def _pyttsx3_engine():
 
 
 def synthesize_wav(text: str, path: str | Path, voice: str | None = None,
-                   rate_wpm: int | None = None) -> Path:
-    """Write ``text`` as speech to the WAV file ``path`` with pyttsx3/espeak-ng (22.05 kHz)."""
+                   rate_wpm: int | None = None, pitch: int | None = None) -> Path:
+    """Write ``text`` as speech to the WAV file ``path`` (22.05 kHz): with the espeak-ng
+    command line, which is exact and repeatable, or, without it, pyttsx3 (which applies voice
+    and rate asynchronously, so a clip can come out in the previous clip's rate, and can drop
+    the end of a sentence). ``pitch``: espeak-ng's 0-99 (the command line only)."""
+    import shutil
+    import subprocess
+
     path = Path(path)
+    exe = shutil.which("espeak-ng")
+    if exe:
+        cmd = [exe, "-w", str(path)] + (["-v", voice] if voice else []) + \
+            (["-s", str(int(rate_wpm))] if rate_wpm else []) + \
+            (["-p", str(int(pitch))] if pitch is not None else []) + ["--", text]
+        try:
+            done = subprocess.run(cmd, capture_output=True, text=True, timeout=60, check=False)
+        except (OSError, subprocess.TimeoutExpired) as exc:
+            raise DeviceFault(f"espeak-ng failed: {exc}") from None
+        if done.returncode != 0:
+            raise DeviceFault(f"espeak-ng failed: {done.stderr.strip() or done.returncode}")
+        if not path.is_file() or path.stat().st_size <= 44:
+            raise DeviceFault(f"unknown voice {voice!r}?" if voice else
+                              f"speech synthesis wrote no audio to {path}")
+        return path
     with _PYTTSX3_LOCK:
         engine = _pyttsx3_engine()
         if voice:
