@@ -417,7 +417,7 @@ def test_a_check_answered_no_asks_for_the_request_again_and_a_sure_one_is_not_ch
 
 
 def test_a_correction_in_answer_to_the_check_replaces_the_request() -> None:
-    bb = board([Obj("ball", "green"), Obj("cup", "blue")])
+    board([Obj("ball", "green"), Obj("cup", "blue")])
     hal, clock = rig([doubtful("bring me the green ball"), "no the blue cup", "yes"])
     tree = create_dialogue_subtree(timeout_s=5.0)
     setup(tree, hal, clock)

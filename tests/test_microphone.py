@@ -165,6 +165,25 @@ def test_console_opens_the_microphone(pulse_server, tmp_path, monkeypatch):
     assert "is an audio server (PulseAudio/PipeWire) running?" in session.microphone_error
 
 
+def test_a_stop_said_into_the_console_s_microphone_presses_the_e_stop(pulse_server, tmp_path):
+    """Push-to-talk's microphone is not the task's speech input (the console types for it),
+    but between its listens its stop spotter presses the e-stop all the same."""
+    session = Session(load_profile(_mic_profile(tmp_path)), record_dir=tmp_path)
+    session.open()
+    try:
+        assert session.microphone is not None and not session.estop_latched
+        stop = tmp_path / "stop.wav"
+        _espeak("stop", stop)
+        time.sleep(0.5)
+        assert _play(stop).returncode == 0
+        said_at = time.monotonic()
+        while not session.estop_latched and time.monotonic() - said_at < 5:
+            time.sleep(0.05)
+        assert session.estop_latched, "the stop was not heard"
+    finally:
+        session.close()
+
+
 def test_without_portaudio_connect_says_what_to_install():
     code = ("import ctypes.util\n"
             "ctypes.util.find_library = lambda name: None  # as if libportaudio2 were absent\n"

@@ -686,3 +686,19 @@ def test_synthesised_speech_is_the_same_every_time_and_follows_the_rate(tmp_path
         synthesize_wav("bring me the red cup please", path, voice="en-us", rate_wpm=rate)
     assert a.read_bytes() == b.read_bytes()
     assert read_wav(slow)[1] > 1.3 * read_wav(a)[1]
+
+
+def test_the_cascade_s_confidence_is_a_probability_from_its_model(tmp_path) -> None:
+    from hardware.audio.engines import CONFIDENCE_FEATURES
+
+    cascade = Cascade(PocketSphinxGrammar(), verifier=None)
+    heard_well = np.array([-0.3, 0, 0, 1, 1, 0, 0], float)
+    doubtful = np.array([-5.0, 1, 0, 1, 0, 1, 0], float)
+    partial = np.array([-10.0, 0, 0, 0, 0, 0, 1], float)
+    assert len(heard_well) == len(CONFIDENCE_FEATURES)
+    p = [cascade.confidence(f) for f in (heard_well, doubtful, partial)]
+    assert 1.0 > p[0] > 0.9 > p[1] > p[2] > 0.0
+    bad = tmp_path / "confidence.json"
+    bad.write_text('{"weights": {"whisper_mean": 1.0}}')
+    with pytest.raises(ConnectionFailed, match="cascade: cannot read its confidence model"):
+        Cascade(PocketSphinxGrammar(), verifier=None, confidence_model=bad).confidence(partial)

@@ -44,13 +44,7 @@ def examples(n: int = CLIPS, seed: int = SEED, progress=print) -> tuple[np.ndarr
     x, y = [], []
     started = time.monotonic()
     with tempfile.TemporaryDirectory(prefix="handover-calibration-") as tmp:
-        babble = []
-        for k, text in enumerate(("what a nice day", "i will be there at five",
-                                  "the meeting is on tuesday", "could you open it")):
-            path = Path(tmp) / f"babble{k}.wav"
-            rooms.synthesize(text, path, ("en-gb", "en-us+f2", "en-029+m4", "en-us+f4")[k],
-                             170, 50)
-            babble.append(read_wav(path)[0])
+        babble = rooms.babble_voices(Path(tmp))
         for i, clip in enumerate(plan):
             path = Path(tmp) / "clip.wav"
             rooms.synthesize(clip["text"], path, clip["voice"], clip["rate"], clip["pitch"])

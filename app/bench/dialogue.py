@@ -234,10 +234,12 @@ def recognition(engines: dict[str, dict]) -> tuple[dict[str, dict], str]:
         main, tool = _clips(command_set(), Path(tmp), "c")
         other, _ = _clips(_other_voice_set(), Path(tmp), "v")
         oog, _ = _clips(_out_of_grammar_set(), Path(tmp), "o")
+        print(f"dialogue: {len(main) + len(other) + len(oog)} clips synthesised", flush=True)
         for name, cfg in engines.items():
             engine = make_engine(cfg["engine"], cfg)
             if hasattr(engine, "warm_up"):
                 engine.warm_up()
+            started = time.monotonic()
             res = _decode(engine, main)
             res["original"] = _decode(engine, main[:72])
             res["other_voices"] = _decode(engine, other)
@@ -245,6 +247,8 @@ def recognition(engines: dict[str, dict]) -> tuple[dict[str, dict], str]:
             if name == "pocketsphinx":
                 res["no_context"] = _decode(engine, main, use_context=False)
             results[name] = res
+            print(f"dialogue: {name} decoded the command set "
+                  f"({time.monotonic() - started:.0f} s)", flush=True)
     return results, tool
 
 

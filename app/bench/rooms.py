@@ -102,6 +102,19 @@ ROBOT_LEVEL_DB = -6.0  # the robot's voice at the microphone, against the person
 NOISE_ONLY_S = 20.0  # of each noisy room with nobody talking, for the false stops
 
 
+def babble_voices(tmp: Path) -> list[np.ndarray]:
+    """The other people who talk in the babble rooms: four sentences in four voices."""
+    from hardware.audio.wavio import read_wav
+
+    out = []
+    for k, text in enumerate(("what a nice day", "i will be there at five",
+                              "the meeting is on tuesday", "could you open it")):
+        path = tmp / f"babble{k}.wav"
+        synthesize(text, path, ("en-gb", "en-us+f2", "en-029+m4", "en-us+f4")[k], 170, 50)
+        out.append(read_wav(path)[0])
+    return out
+
+
 def over_the_robot(pcm: np.ndarray, robot: np.ndarray, rng: random.Random) -> np.ndarray:
     """``pcm`` heard while the robot talks: its voice from a random point of a sentence,
     ``ROBOT_LEVEL_DB`` under the person's."""
@@ -145,12 +158,7 @@ def measure(engine, spotter, plan: list[dict], meaning, intent_of, tables,
     confidences: list[tuple[float, bool]] = []  # (confidence, right) of every decode
     started = time.monotonic()
     with tempfile.TemporaryDirectory(prefix="handover-rooms-") as tmp:
-        babble_sources = []
-        for k, text in enumerate(("what a nice day", "i will be there at five",
-                                  "the meeting is on tuesday", "could you open it")):
-            path = Path(tmp) / f"babble{k}.wav"
-            synthesize(text, path, ("en-gb", "en-us+f2", "en-029+m4", "en-us+f4")[k], 170, 50)
-            babble_sources.append(read_wav(path)[0])
+        babble_sources = babble_voices(Path(tmp))
         robot_path = Path(tmp) / "robot.wav"
         synthesize(ROBOT_SENTENCE, robot_path, "en", 175, 50)
         robot = read_wav(robot_path)[0]

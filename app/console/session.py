@@ -355,9 +355,14 @@ class Session:
             raise
 
     def _open_microphone(self, config: dict) -> None:
+        """Push-to-talk's microphone; between its listens it stays open for the stop spotter,
+        which presses the e-stop like the task's own speech input does."""
+        from behaviors.safety.behaviour import stop_spoken
+
         try:
             mic = make_speech_input(config)
             mic.connect()
+            mic.on_stop(lambda heard: stop_spoken(self.hal, heard))
             self.microphone = mic
         except (HardwareError, ValueError) as exc:
             self.microphone = None
