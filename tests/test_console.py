@@ -359,8 +359,9 @@ async def test_push_to_talk_feeds_what_the_microphone_heard(tmp_path):
                                           for n in app.notices), 30, "the microphone")
         assert session.speech_in.pending() == 1
         await pilot.press("f3")
-        await wait_for(pilot, lambda: robot_asked("Shall I bring you the red cup"),
-                       what="the confirmation question")
+        # heard with confidence 0.62: checked before anything else (issue 14)
+        await wait_for(pilot, lambda: robot_asked("Did you say the red cup?"),
+                       what="the checking question")
         def heard():  # the transcript panel catches up at its next frame
             return [t for t in app.live.query_one(Transcript).items
                     if getattr(t, "speaker", "") == "person"]
