@@ -3,9 +3,8 @@ synthesise: ``python -m app.bench.spotting [--windows N] [--seed S] [--out FILE]
 
 Every window is ``spotter.WINDOW_S`` long and comes from the *tuning* half of the bench's
 voices only (:func:`app.bench.rooms.split`), at rates and pitches across the bench's range,
-in one of the bench's rooms (``acoustics.CONDITIONS``), three in ten over the robot's own
-voice (other sentences than the bench's). Positives: a stop phrase, alone or after the end
-of another sentence ("... the red cup. stop"). Negatives: commands, answers and
+in one of the bench's rooms (``acoustics.CONDITIONS``). Positives: a stop phrase, alone or
+after the end of another sentence ("... the red cup. stop"). Negatives: commands, answers and
 other speech, words that sound like stop ("top", "shop", "help", "hello"), and room noise
 with nobody talking. The features are the spotter's own (whisper's encoder); the classifier
 is an L2-regularised logistic regression fitted by Newton's method. Its threshold is the
@@ -34,11 +33,6 @@ L2 = 100.0
 RECALL = 0.995
 CONFUSABLE = ("top", "shop", "help", "hello", "stock", "hop", "step", "the top one", "drop it",
               "stay there", "sure", "not yet", "okay")
-#: What the robot says while the person speaks (not the bench's own robot sentence).
-ROBOT_SPEECH = ("what would you like me to bring you", "here you are please take it",
-                "i'll take that as a no", "sorry i didn't hear you", "which cup the red one or "
-                "the blue one")
-ROBOT_SHARE = 0.3  # of the windows heard over the robot's voice
 OTHER_SPEECH = ("what a nice day", "i will be there at five", "the meeting is on tuesday",
                 "could you open the window", "where did i put my keys", "that looks good",
                 "let me think about it", "it is on the left", "one two three four")
@@ -82,9 +76,8 @@ def _heard_in(canvas: np.ndarray, speech_at: slice | None, name: str,
 
 def make_windows(voices: list[str], n: int, seed: int, progress=print):
     """``n`` labelled windows (pcm list, labels, voice of each)."""
-    from hardware.audio.engines import RATE_HZ
     from hardware.audio.spotter import WINDOW_S
-    from hardware.audio.wavio import read_wav
+    from hardware.audio.engines import RATE_HZ
 
     stops, others = phrases()
     rng, nrng = random.Random(seed), np.random.default_rng(seed)
@@ -94,10 +87,6 @@ def make_windows(voices: list[str], n: int, seed: int, progress=print):
     with tempfile.TemporaryDirectory(prefix="handover-spotting-") as tmp_dir:
         tmp = Path(tmp_dir)
         babble = [_speech(t, rng.choice(voices), rng, tmp) for t in OTHER_SPEECH[:4]]
-        robot = []
-        for t in ROBOT_SPEECH:
-            rooms.synthesize(t, tmp / "r.wav", "en", 175, 50)
-            robot.append(read_wav(tmp / "r.wav")[0])
         for i in range(n):
             voice, kind = rng.choice(voices), rng.random()
             canvas = np.zeros(size, np.int16)
@@ -123,10 +112,7 @@ def make_windows(voices: list[str], n: int, seed: int, progress=print):
             else:
                 label = 0
             name = acoustics.CONDITIONS[rng.randrange(len(acoustics.CONDITIONS))]
-            window = _heard_in(canvas, speech_at, name, nrng, babble)
-            if speech_at is not None and rng.random() < ROBOT_SHARE:
-                window = rooms.over_the_robot(window, rng.choice(robot), rng)
-            out.append(window)
+            out.append(_heard_in(canvas, speech_at, name, nrng, babble))
             labels.append(label)
             who.append(voice)
             if (i + 1) % 250 == 0 or i + 1 == n:
