@@ -125,9 +125,10 @@ async def test_typed_request_is_delivered(tmp_path):
         await say(pilot, app, "bring me the red cup")
         await pilot.press("f3")
         await wait_for(pilot, lambda: app.state == "running", 30, "the run to start")
-        await wait_for(pilot, lambda: robot_asked("Shall I bring you the red cup"),
+        # (the question is on the blackboard during the tick, the statuses after it)
+        await wait_for(pilot, lambda: robot_asked("Shall I bring you the red cup")
+                       and statuses(app).get("Confirm") == "RUNNING",
                        what="the confirmation question")
-        assert statuses(app)["Confirm"] == "RUNNING"
         assert statuses(app)["Execute grasp"] == "INVALID"  # no grasp before a yes
         await say(pilot, app, "yes")
         seen_handover = False
