@@ -93,3 +93,18 @@ def test_the_spotter_model_is_made_again_the_same_from_its_seed(monkeypatch):
     for k in a:
         assert np.array_equal(a[k], b[k]), k
     assert a["weights"].shape == (3 * 384,) and 0.0 < float(a["threshold"]) < 1.0
+
+
+@pytest.mark.parametrize("module, args, says", [
+    ("spotting", ["--windows", "5"], "--windows must be at least 100, not 5"),
+    ("spotting", ["--out", "/nonexistent/stop_model.npz"], "--out: no folder /nonexistent"),
+    ("calibration", ["--clips", "0"], "--clips must be at least 20, not 0"),
+])
+def test_the_model_commands_refuse_bad_arguments_before_the_work(module, args, says):
+    import subprocess
+    import sys
+
+    done = subprocess.run([sys.executable, "-m", f"app.bench.{module}", *args],
+                          capture_output=True, text=True, timeout=60, check=False)
+    assert done.returncode == 2
+    assert says in done.stderr and "Traceback" not in done.stderr

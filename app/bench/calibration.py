@@ -11,7 +11,6 @@ unseen. Every example weighs the same (a probability, not a detector). Same seed
 
 from __future__ import annotations
 
-import argparse
 import json
 import random
 import sys
@@ -22,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from app.bench import rooms
-from app.bench.logistic import fit_logistic
+from app.bench.logistic import fit_logistic, model_command
 
 SEED = 99000
 CLIPS = 800
@@ -78,15 +77,11 @@ def fit(x: np.ndarray, y: np.ndarray) -> dict:
 def main(argv: list[str] | None = None) -> int:
     from hardware.audio.engines import CONFIDENCE_MODEL
 
-    ap = argparse.ArgumentParser(prog="python -m app.bench.calibration", description=__doc__)
-    ap.add_argument("--clips", type=int, default=CLIPS)
-    ap.add_argument("--seed", type=int, default=SEED)
-    ap.add_argument("--out", type=Path, default=CONFIDENCE_MODEL)
-    args = ap.parse_args(argv)
-    x, y = examples(args.clips, args.seed, lambda line: print(line, file=sys.stderr, flush=True))
-    args.out.write_text(json.dumps(fit(x, y), indent=2) + "\n")
-    print(f"wrote {args.out}")
-    return 0
+    def write(model: tuple, path: Path) -> None:
+        path.write_text(json.dumps(fit(*model), indent=2) + "\n")
+
+    return model_command("python -m app.bench.calibration", __doc__, "clips", CLIPS, 20, SEED,
+                         CONFIDENCE_MODEL, examples, write, argv)
 
 
 if __name__ == "__main__":

@@ -15,7 +15,6 @@ Same seed, same model.
 
 from __future__ import annotations
 
-import argparse
 import random
 import sys
 import tempfile
@@ -25,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from app.bench import acoustics, rooms
-from app.bench.logistic import fit_logistic, predict
+from app.bench.logistic import fit_logistic, model_command, predict
 
 SEED = 1414
 WINDOWS = 5000
@@ -155,15 +154,8 @@ def train(n: int = WINDOWS, seed: int = SEED, progress=print) -> dict[str, np.nd
 def main(argv: list[str] | None = None) -> int:
     from hardware.audio.spotter import MODEL
 
-    ap = argparse.ArgumentParser(prog="python -m app.bench.spotting", description=__doc__)
-    ap.add_argument("--windows", type=int, default=WINDOWS)
-    ap.add_argument("--seed", type=int, default=SEED)
-    ap.add_argument("--out", type=Path, default=MODEL)
-    args = ap.parse_args(argv)
-    model = train(args.windows, args.seed, lambda line: print(line, file=sys.stderr, flush=True))
-    np.savez(args.out, **model)
-    print(f"wrote {args.out}")
-    return 0
+    return model_command("python -m app.bench.spotting", __doc__, "windows", WINDOWS, 100, SEED,
+                         MODEL, train, lambda model, path: np.savez(path, **model), argv)
 
 
 if __name__ == "__main__":
