@@ -6,9 +6,11 @@ PYTHON ?= python3
 VENV ?= .venv
 BIN = $(VENV)/bin
 # Mesa EGL: offscreen rendering; espeak-ng: speech; libportaudio2: the microphone backend;
-# pulseaudio and the ALSA pulse plugin: the null-sink audio server the microphone test uses.
+# pulseaudio and the ALSA pulse plugin: the null-sink audio server the microphone test uses;
+# libusb-1.0-0: pyrealsense2.
 APT_PACKAGES = python3-venv python3-pip libegl1 libegl-mesa0 libgl1-mesa-dri libopengl0 \
-	libespeak-ng1 espeak-ng libportaudio2 pulseaudio pulseaudio-utils libasound2-plugins
+	libespeak-ng1 espeak-ng libportaudio2 pulseaudio pulseaudio-utils libasound2-plugins \
+	libusb-1.0-0
 export MUJOCO_GL ?= egl
 
 .PHONY: system-packages install demo test test-twins bench shell
