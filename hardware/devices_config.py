@@ -9,7 +9,7 @@ A new backend: a class below, before ``Devices``, with ``backend: Literal["name"
 """
 
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Annotated, Any, ClassVar, Literal, Union
 from urllib.parse import urlsplit
 
@@ -30,6 +30,7 @@ class BuildContext:
     clock: Callable[[], float] | None = None  # the HAL's clock, to stamp readings with
     safety: Any = None  # the profile's SafetyLimits
     devices: Any = None  # the profile's Devices: the other devices' configs
+    built: dict[str, Any] = field(default_factory=dict)  # the devices made so far, by name
 
     @property
     def simulator(self) -> Any:

@@ -98,12 +98,13 @@ def build_hal(profile: Profile, scene=None, human=None, seed: int = 0) -> HAL:
     ctx = BuildContext(world=world, safety=profile.safety, devices=configs,
                        clock=(lambda: world.time) if world is not None else None)  # HAL.now()
     try:
-        devices = {name: config.make(ctx) for name, config in configs.configs().items()}
+        for name, config in configs.configs().items():
+            ctx.built[name] = config.make(ctx)
     except BaseException:
         if world is not None:
             world.close()
         raise
-    return HAL(profile=profile, world=world, **devices)
+    return HAL(profile=profile, world=world, **ctx.built)
 
 
 def _world(profile: Profile, configs: Devices, scene, human, seed: int):
