@@ -87,3 +87,43 @@ def load(path: str | Path) -> CameraCalibration:
     return CameraCalibration(str(camera), mount, transform, data.get("residual_mm"),
                              data.get("residual_deg"), data.get("poses_used"),
                              data.get("details") or {})
+
+
+# ---- the ChArUco boards the calibration looks for ------------------------------------------
+
+
+@dataclass(frozen=True)
+class CharucoSpec:
+    """A ChArUco board as OpenCV defines it: ``squares`` (columns, rows) of ``square_m``, each
+    white square holding an ArUco marker of ``marker_m`` from ``dictionary``. The simulated
+    board is drawn from this; a lab prints ``image()`` at this size."""
+
+    squares: tuple[int, int]
+    square_m: float
+    marker_m: float
+    dictionary: str = "DICT_4X4_50"
+
+    @property
+    def size_m(self) -> tuple[float, float]:
+        return self.squares[0] * self.square_m, self.squares[1] * self.square_m
+
+    def board(self):
+        """The ``cv2.aruco.CharucoBoard``: its corners in the board frame (x along the
+        columns, y along the rows from the image's top left, z into the board)."""
+        import cv2
+
+        dictionary = cv2.aruco.getPredefinedDictionary(getattr(cv2.aruco, self.dictionary))
+        return cv2.aruco.CharucoBoard(self.squares, self.square_m, self.marker_m, dictionary)
+
+    def image(self, px_per_square: int = 100) -> np.ndarray:
+        """The board as a grey image (uint8) exactly ``squares`` times ``px_per_square``
+        pixels, with no margin: the image's edges are the board's."""
+        cols, rows = self.squares
+        return self.board().generateImage((cols * px_per_square, rows * px_per_square),
+                                          marginSize=0, borderBits=1)
+
+
+# where the board is, by the camera's mount: held by the hand for a camera fixed in the room,
+# lying on the table for a camera on the hand
+BOARDS = {"hand": CharucoSpec((7, 5), 0.03, 0.0225),
+          "table": CharucoSpec((9, 7), 0.04, 0.03)}

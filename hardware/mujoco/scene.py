@@ -45,6 +45,7 @@ class SceneSpec:
     human_height_m: float = 1.75
     camera: CameraSpec = field(default_factory=CameraSpec)
     wrist_camera_size: tuple[int, int] = (320, 240)
+    board: str | None = None  # a calibration board: "hand", "table" or none (see below)
 
 
 def _look_at_xyaxes(pos: np.ndarray, target: np.ndarray) -> str:
@@ -102,10 +103,56 @@ def world_mjcf(scene: SceneSpec, timestep_s: float = 0.001) -> str:
         parts.append(object_body_xml(f"obj{i}", obj.kind, obj.color, obj.x, obj.y, obj.yaw))
     for part in parts:
         world.append(ET.fromstring(part))
+    if scene.board is not None:
+        _add_board(root, scene.board)
     contact = root.find("contact")
     ET.SubElement(contact, "exclude", body1="fr3_link0", body2="world")
     ET.SubElement(contact, "exclude", body1="fr3_link1", body2="world")
     return ET.tostring(root, encoding="unicode")
+
+
+# ---- the calibration board (only with SceneSpec.board: other worlds render without it) -------
+
+# the plate's centre and axes (its x along the board's columns, y along its rows, z out of its
+# face) in the hand's frame: on the side of the hand, clear of the fingers, facing the hand's +x
+# (the table camera at the home pose); on the table, face up, where the wrist camera looks
+BOARD_PLATES = {"hand": ("hand", "0.045 0 0.065", "0 1 0 0 0 1"),
+                "table": (None, "0.5 0 0.001", "1 0 0 0 1 0")}
+BOARD_TEXTURE = "charuco.png"
+
+
+def scene_assets(scene: SceneSpec) -> dict[str, bytes]:
+    """Files the MJCF names that are made in memory: the board's texture."""
+    if scene.board is None:
+        return {}
+    import cv2
+
+    from hardware.camera_calibration import BOARDS
+
+    ok, png = cv2.imencode(".png", BOARDS[scene.board].image())
+    return {BOARD_TEXTURE: png.tobytes()}
+
+
+def _add_board(root: ET.Element, board: str) -> None:
+    """A thin plate carrying the ChArUco board of ``board`` (``camera_calibration.BOARDS``),
+    its texture stretched over the face exactly; no collisions and no mass, so the arm moves
+    as without it."""
+    from hardware.camera_calibration import BOARDS
+
+    if board not in BOARD_PLATES:
+        raise ValueError(f"board must be one of {', '.join(BOARD_PLATES)} or None, got {board!r}")
+    body, pos, axes = BOARD_PLATES[board]
+    width, height = BOARDS[board].size_m
+    asset = root.find("asset")
+    if asset is None:
+        asset = ET.SubElement(root, "asset")
+    ET.SubElement(asset, "texture", name="charuco", type="2d", file=BOARD_TEXTURE)
+    ET.SubElement(asset, "material", name="charuco", texture="charuco", texrepeat="1 1",
+                  specular="0", shininess="0")
+    parent = root.find("worldbody") if body is None else root.find(f".//body[@name='{body}']")
+    ET.SubElement(parent, "geom", name="calibration_board", type="box", pos=pos, xyaxes=axes,
+                  size=f"{width / 2:g} {height / 2:g} 0.001", material="charuco",
+                  contype="0", conaffinity="0", mass="0")
 
 
 DEMO_SCENE = SceneSpec(objects=(

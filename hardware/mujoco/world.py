@@ -36,7 +36,7 @@ from hardware.mujoco.controller import (
 )
 from hardware.mujoco.human import HumanConfig, SimulatedHuman
 from hardware.mujoco.objects import SPECS
-from hardware.mujoco.scene import SceneSpec, world_mjcf
+from hardware.mujoco.scene import SceneSpec, scene_assets, world_mjcf
 
 FT_HISTORY = 2048  # samples (about 2 s at 1 kHz) kept for ForceTorqueSensor.history
 GRIPPER_MAX_FORCE_N = 70.0
@@ -91,7 +91,8 @@ class MujocoWorld:
     def load(self, scene: SceneSpec, human: HumanConfig) -> None:
         with self.lock:
             self.scene = scene
-            self.model = mujoco.MjModel.from_xml_string(world_mjcf(scene, self.config.timestep_s))
+            self.model = mujoco.MjModel.from_xml_string(world_mjcf(scene, self.config.timestep_s),
+                                                        scene_assets(scene))
             self.data = mujoco.MjData(self.model)
             self._close_renderers()
             m = self.model
