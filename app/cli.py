@@ -21,6 +21,7 @@ COMMAND_MODULES = [
     "app.commands.run",
     "app.commands.console",
     "app.commands.tree",
+    "app.commands.calibrate",
 ]
 
 
