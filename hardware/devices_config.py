@@ -150,7 +150,8 @@ class MujocoCamera(DeviceConfig):
     """An RGB-D camera of the MuJoCo world."""
 
     backend: Literal["mujoco"]
-    name: Literal["table_cam"] = "table_cam"
+    name: Literal["table_cam", "person_cam"] = "table_cam"
+    """person_cam: behind the robot, high, watching where people stand (human: camera)"""
     width: number(64, 1920, integer=True) = 640
     height: number(48, 1200, integer=True) = 480
     calibration: Text | None = None
@@ -413,6 +414,62 @@ class Pyttsx3SpeechOut(SpeechOut):
         return Pyttsx3SpeechOutput(voice=self.voice, rate_wpm=self.rate_wpm,
                                    fallback=self.fallback, clock=self._clock(ctx),
                                    stream=self._stream())
+
+
+# ---- the person seen by a camera (hardware/tracking.py) ------------------------------------
+
+
+def _span(value: Any) -> Any:
+    if not (isinstance(value, list) and len(value) == 2 and value[0] < value[1]):
+        raise ValueError(f"expected [low, high] with low < high, got {value!r}")
+    return value
+
+
+Span = Annotated[list[number(-10, 10)], WrapValidator(lambda v, h: _span(h(v)))]
+
+
+@register_device("human", "camera")
+class CameraHuman(DeviceConfig):
+    """The person's body, reaching hand and height from an RGB-D camera facing them (depth
+    segmentation: the floor, the table and the arm left out, the tallest cluster); never a
+    simulator's truth. hand_closed is not estimated (the tree does not read it)."""
+
+    backend: Literal["camera"]
+    camera: device_type("camera")
+    """the camera facing the person (its own, besides the table camera)"""
+    rate_hz: number(1, 60) = 12.0
+    """frames a second at most (of the HAL's clock); the estimate is kept between frames"""
+    stride: number(1, 8, integer=True) = 1
+    """every stride-th pixel of each row and column"""
+    table_x_m: Span = [0.10, 1.00]
+    """the table top's extent in the base frame (m), to leave it and what is on it out"""
+    table_y_m: Span = [-0.65, 0.65]
+    table_z_m: number(-1.0, 1.0) = 0.0
+    max_range_m: number(0.5, 10) = 4.0
+    voxel_m: number(0.01, 0.2) = 0.04
+    """cluster cell: points in touching cells are one thing"""
+    min_points: number(10, 100000, integer=True) = 120
+    min_top_m: number(0.3, 2.5) = 1.0
+    """a cluster reaching this high above the floor is a person"""
+    robot_margin_m: number(0, 0.2) = 0.02
+    """around the arm's link boxes"""
+    hand_offset_m: number(0, 0.2) = 0.02
+    hand_drop_m: number(-0.1, 0.1) = 0.035
+
+    def make(self, ctx: BuildContext) -> Any:
+        from hardware.tracking import CameraHumanSensor, TrackerParams
+
+        camera = self.camera.make(ctx)
+        camera.name = "human"  # its faults are the person sensor's
+        floor = ctx.safety.separation.floor_z_m if ctx.safety is not None else -0.75
+        params = TrackerParams(
+            floor_z_m=floor, table_x_m=tuple(self.table_x_m), table_y_m=tuple(self.table_y_m),
+            table_z_m=self.table_z_m, stride=self.stride, max_range_m=self.max_range_m,
+            voxel_m=self.voxel_m, min_points=self.min_points, min_top_m=self.min_top_m,
+            robot_margin_m=self.robot_margin_m, hand_offset_m=self.hand_offset_m,
+            hand_drop_m=self.hand_drop_m)
+        return CameraHumanSensor(camera, ctx.built.get("arm"), params, self.rate_hz,
+                                 clock=ctx.clock, gripper=ctx.built.get("gripper"))
 
 
 # ---- a profile's devices -------------------------------------------------------------------

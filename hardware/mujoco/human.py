@@ -35,6 +35,7 @@ GRIP_DAMPING = 25.0
 PULL_BACK_M = 0.25
 PULL_SPEED_MPS = 0.15
 FREE_M = 0.05  # the held object this close to the pulled-back hand: it came free
+UPPER_ARM, FOREARM = 0.19, 0.17  # of the height: shoulder to elbow, elbow to the hand's middle
 
 
 @dataclass(frozen=True)
@@ -136,6 +137,25 @@ class SimulatedHuman:
         between = max(FLOOR_Z_M + HIP_HEIGHT * h, ABOVE_TABLE_M) <= pos[2] <= FLOOR_Z_M + h
         return bool(between and np.linalg.norm(pos - shoulder) <= self.config.reach_m)
 
+    def segments(self) -> list[tuple[np.ndarray, np.ndarray]]:
+        """Where the arms are drawn (``scene.PERSON_SEGMENTS``' order: the reaching arm's upper
+        arm and forearm, the other arm's, the other hand), each as its two ends (a ball's
+        twice): the reaching arm from its shoulder through a two-link elbow to ``hand``, the
+        other hanging at the body's other side."""
+        h = self.config.height_m
+        l1, l2 = UPPER_ARM * h, FOREARM * h
+        facing = self.facing()
+        lateral = np.array([-facing[1], facing[0], 0.0])
+        side = 1.0 if float(np.dot(self.hand - self.body, lateral)) >= 0 else -1.0
+        up = np.array([0.0, 0.0, FLOOR_Z_M + SHOULDER_HEIGHT * h])
+        shoulder = self.body + up + side * SHOULDER_OUT_M * lateral
+        other = self.body + up - side * SHOULDER_OUT_M * lateral
+        other_hand = other + 0.05 * facing - np.array([0.0, 0.0, 0.97 * (l1 + l2)])
+        elbow = _elbow(shoulder, self.hand, l1, l2, side * lateral)
+        other_elbow = _elbow(other, other_hand, l1, l2, -side * lateral)
+        return [(shoulder, elbow), (elbow, self.hand.copy()), (other, other_elbow),
+                (other_elbow, other_hand), (other_hand, other_hand)]
+
     @property
     def hand_closed(self) -> bool:
         return self.phase == Phase.HOLDING
@@ -232,3 +252,22 @@ def _towards(point: np.ndarray, target: np.ndarray, step_m: float) -> np.ndarray
     if dist <= max(step_m, 0.002):
         return target.copy()
     return point + step / dist * step_m
+
+
+def _elbow(shoulder: np.ndarray, hand: np.ndarray, l1: float, l2: float, out: np.ndarray
+           ) -> np.ndarray:
+    """The elbow of an arm of lengths ``l1``, ``l2`` from ``shoulder`` to ``hand``, bent down
+    and a little out (toward ``out``); on the straight line, stretched, when out of reach."""
+    span = hand - shoulder
+    d = float(np.linalg.norm(span))
+    if d < 1e-6:
+        return shoulder - np.array([0.0, 0.0, l1])
+    e = span / d
+    if d >= l1 + l2:
+        return shoulder + e * d * l1 / (l1 + l2)
+    a = (l1 * l1 - l2 * l2 + d * d) / (2 * d)
+    pole = np.array([0.0, 0.0, -1.0]) + 0.3 * out
+    bend = pole - float(np.dot(pole, e)) * e
+    n = float(np.linalg.norm(bend))
+    bend = bend / n if n > 1e-6 else out
+    return shoulder + a * e + np.sqrt(max(l1 * l1 - a * a, 0.0)) * bend

@@ -48,6 +48,56 @@ class SceneSpec:
     board: str | None = None  # a calibration board: "hand", "table" or none (see below)
 
 
+# ---- the person (a visible body of mocap segments, posed by hardware/mujoco/human.py) ----
+
+# A camera where a lab would put one to watch people: behind the robot's base, high, looking
+# across the table at its far edge and sides (where people stand).
+PERSON_CAMERA = CameraSpec("person_cam", position=(-1.0, 0.0, 1.9), look_at=(0.9, 0.0, 0.1),
+                           fovy_deg=90.0, width=320, height=240)
+TORSO_RADIUS_M, HEAD_RADIUS_M = 0.15, 0.11
+ARM_RADIUS_M, HAND_RADIUS_M = 0.045, 0.04
+TORSO_TOP = 0.80  # of the height: the torso capsule's axis ends here (the shoulders 0.82)
+SKIN, CLOTHES = "0.9 0.75 0.6 1", "0.35 0.35 0.4 1"
+# mocap bodies of the arms: (name, geom, radius, colour); capsules get their length and
+# orientation each time the person moves (MujocoWorld._sync_human)
+PERSON_SEGMENTS = (
+    ("human_upper_arm", "capsule", ARM_RADIUS_M, CLOTHES),
+    ("human_forearm", "capsule", ARM_RADIUS_M, CLOTHES),
+    ("human_other_upper_arm", "capsule", ARM_RADIUS_M, CLOTHES),
+    ("human_other_forearm", "capsule", ARM_RADIUS_M, CLOTHES),
+    ("human_other_hand", "sphere", HAND_RADIUS_M, SKIN),
+)
+
+
+def person_xml(xy: tuple[float, float], height_m: float) -> list[str]:
+    """The person: torso and head (``human_body``, at the body's position on the table
+    plane), the reaching hand (``human_hand``) and the arms' segments. Nothing collides."""
+    floor = -0.75
+    off = 'contype="0" conaffinity="0"'
+    head_z = floor + height_m - HEAD_RADIUS_M
+    parts = [
+        f'<body name="human_body" mocap="true" pos="{xy[0]} {xy[1]} 0">'
+        f'<geom name="human_torso" type="capsule" fromto="0 0 {floor + TORSO_RADIUS_M:.4f} 0 0 '
+        f'{floor + TORSO_TOP * height_m:.4f}" size="{TORSO_RADIUS_M}" rgba="{CLOTHES}" {off}/>'
+        f'<geom name="human_head" type="sphere" pos="0 0 {head_z:.4f}" size="{HEAD_RADIUS_M}" '
+        f'rgba="{SKIN}" {off}/></body>',
+        f'<body name="human_hand" mocap="true" pos="{xy[0]} {xy[1] - 0.2} 0.1">'
+        f'<geom name="human_hand" type="sphere" size="{HAND_RADIUS_M}" rgba="{SKIN}" {off}/>'
+        "</body>"]
+    for name, kind, radius, rgba in PERSON_SEGMENTS:
+        size = f"{radius} 0.15" if kind == "capsule" else f"{radius}"
+        parts.append(f'<body name="{name}" mocap="true" pos="{xy[0]} {xy[1]} 0">'
+                     f'<geom name="{name}" type="{kind}" size="{size}" rgba="{rgba}" {off}/>'
+                     "</body>")
+    return parts
+
+
+def camera_xml(cam: CameraSpec) -> str:
+    pos = np.array(cam.position, dtype=float)
+    return (f'<camera name="{cam.name}" pos="{pos[0]} {pos[1]} {pos[2]}" fovy="{cam.fovy_deg}" '
+            f'xyaxes="{_look_at_xyaxes(pos, np.array(cam.look_at, dtype=float))}"/>')
+
+
 def _look_at_xyaxes(pos: np.ndarray, target: np.ndarray) -> str:
     """MuJoCo's camera looks along -z with y up; xyaxes gives its x and y axes in world."""
     fwd = target - pos
@@ -69,9 +119,6 @@ def world_mjcf(scene: SceneSpec, timestep_s: float = 0.001) -> str:
 
     (tx0, tx1), (ty0, ty1) = TABLE_FOOTPRINT
 
-    def tall(z: float) -> float:  # a height on the person drawn for 1.75 m, for their own
-        return round(-0.75 + (z + 0.75) * scene.human_height_m / 1.75, 4)
-
     visual = ET.SubElement(root, "visual")
     ET.SubElement(visual, "quality", shadowsize="0", offsamples="0")
     ET.SubElement(visual, "global", offwidth=str(max(scene.camera.width, 640)),
@@ -90,14 +137,8 @@ def world_mjcf(scene: SceneSpec, timestep_s: float = 0.001) -> str:
         f'rgba="{TABLE_COLOR}" friction="0.8 0.01 0.0005"/>',
         f'<camera name="{cam.name}" pos="{pos[0]} {pos[1]} {pos[2]}" fovy="{cam.fovy_deg}" '
         f'xyaxes="{_look_at_xyaxes(pos, np.array(cam.look_at, dtype=float))}"/>',
-        f'<body name="human_body" mocap="true" pos="{scene.human_xy[0]} {scene.human_xy[1]} 0">'
-        f'<geom type="capsule" fromto="0 0 -0.75 0 0 {tall(0.85)}" size="0.18" '
-        'rgba="0.35 0.35 0.4 1" contype="0" conaffinity="0"/>'
-        f'<geom type="sphere" pos="0 0 {tall(1.0)}" size="0.11" rgba="0.9 0.75 0.6 1" '
-        'contype="0" conaffinity="0"/></body>',
-        f'<body name="human_hand" mocap="true" pos="{scene.human_xy[0]} {scene.human_xy[1] - 0.2} 0.1">'
-        '<geom type="sphere" size="0.04" rgba="0.9 0.75 0.6 1" contype="0" conaffinity="0"/>'
-        "</body>",
+        *person_xml(scene.human_xy, scene.human_height_m),
+        camera_xml(PERSON_CAMERA),
     ]
     for i, obj in enumerate(scene.objects):
         parts.append(object_body_xml(f"obj{i}", obj.kind, obj.color, obj.x, obj.y, obj.yaw))

@@ -36,7 +36,13 @@ from hardware.mujoco.controller import (
 )
 from hardware.mujoco.human import HumanConfig, SimulatedHuman
 from hardware.mujoco.objects import SPECS
-from hardware.mujoco.scene import SceneSpec, scene_assets, world_mjcf
+from hardware.mujoco.scene import (
+    PERSON_CAMERA,
+    PERSON_SEGMENTS,
+    SceneSpec,
+    scene_assets,
+    world_mjcf,
+)
 
 FT_HISTORY = 2048  # samples (about 2 s at 1 kHz) kept for ForceTorqueSensor.history
 GRIPPER_MAX_FORCE_N = 70.0
@@ -115,6 +121,9 @@ class MujocoWorld:
             self.hand_act = m.actuator("hand").id
             self.human_body_mocap = m.body("human_body").mocapid[0]
             self.human_hand_mocap = m.body("human_hand").mocapid[0]
+            self.segment_mocap = [m.body(n).mocapid[0] for n, *_ in PERSON_SEGMENTS]
+            self.segment_geom = [m.geom(n).id for n, *_ in PERSON_SEGMENTS]
+            self._synced: tuple[np.ndarray, np.ndarray] | None = None
             self.object_bodies = [m.body(f"obj{i}").id for i in range(len(scene.objects))]
             self.object_masses = [float(m.body_subtreemass[b]) for b in self.object_bodies]
             robot_root = m.body("fr3_link0").id
@@ -464,8 +473,23 @@ class MujocoWorld:
         self._sync_human()
 
     def _sync_human(self) -> None:
-        self.data.mocap_pos[self.human_body_mocap] = self.human.body
-        self.data.mocap_pos[self.human_hand_mocap] = self.human.hand
+        h, d = self.human, self.data
+        if self._synced is not None and np.array_equal(self._synced[0], h.body) and \
+                np.array_equal(self._synced[1], h.hand):
+            return  # nobody moved: the segments are where they were
+        self._synced = (h.body.copy(), h.hand.copy())
+        d.mocap_pos[self.human_body_mocap] = h.body
+        d.mocap_pos[self.human_hand_mocap] = h.hand
+        for mocap, geom, (a, b) in zip(self.segment_mocap, self.segment_geom, h.segments()):
+            d.mocap_pos[mocap] = (a + b) / 2
+            axis = b - a
+            length = float(np.linalg.norm(axis))
+            if length > 1e-6:  # a capsule's z along the segment, half its length long
+                u = axis / length
+                q = np.array([1.0 + u[2], -u[1], u[0], 0.0])
+                n = float(np.linalg.norm(q))
+                d.mocap_quat[mocap] = q / n if n > 1e-6 else (0.0, 1.0, 0.0, 0.0)
+                self.model.geom_size[geom][1] = length / 2
 
     def _apply_grip(self) -> None:
         d = self.data
@@ -504,7 +528,13 @@ class MujocoWorld:
         if key not in self._renderers:
             self._renderers[key] = mujoco.Renderer(self.model, height, width)
         r = self._renderers[key]
-        r.update_scene(self.data, camera=camera)
+        if camera == PERSON_CAMERA.name:  # the arm drawn by its collision meshes: 8 ms, not 45
+            if not hasattr(self, "_coarse"):
+                self._coarse = mujoco.MjvOption()
+                self._coarse.geomgroup[:] = (1, 1, 0, 1, 0, 0)
+            r.update_scene(self.data, camera=camera, scene_option=self._coarse)
+        else:
+            r.update_scene(self.data, camera=camera)
         rgb = np.empty((height, width, 3), dtype=np.uint8)
         zbuf = np.empty((height, width), dtype=np.float32)
         r._gl_context.make_current()
