@@ -386,18 +386,18 @@ def calibrate(hal, camera: str, poses: int = DEFAULT_POSES, seed: int = 0,
 
 
 def truth_error(hal, camera: str, calibration: CameraCalibration) -> dict:
-    """In this process's MuJoCo world, how far the result is from the camera's true pose
-    (translation mm, rotation degrees); nothing elsewhere."""
-    world, cam = hal.world, getattr(hal, camera)
-    if type(world).__name__ != "MujocoWorld" or not hasattr(cam, "camera_name"):
+    """For a simulated camera, how far the result is from its true pose (translation mm,
+    rotation degrees); nothing for a real one."""
+    cam = getattr(hal, camera)
+    if hal.world is None:
         return {}
-    true_pose = world.camera_pose_cv(cam.camera_name)
-    if calibration.mount == "eye_to_hand":
-        estimate = calibration.camera_pose()
-    else:
-        ee = hal.arm.ee_pose()
-        estimate, true_pose = calibration.camera_pose(ee), true_pose
-    mm, deg = pose_difference(estimate, true_pose)
+    from hardware.mujoco.devices import MujocoCamera
+
+    if not isinstance(cam, MujocoCamera):
+        return {}
+    true_pose = cam.pose()  # the simulator's own (MujocoWorld.camera_pose_cv)
+    ee = hal.arm.ee_pose() if calibration.mount == "eye_in_hand" else None
+    mm, deg = pose_difference(calibration.camera_pose(ee), true_pose)
     return {"truth_translation_error_mm": round(mm, 3), "truth_rotation_error_deg": round(deg, 4)}
 
 
