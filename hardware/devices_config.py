@@ -435,8 +435,9 @@ class CameraHuman(DeviceConfig):
     simulator's truth. hand_closed is not estimated (the tree does not read it)."""
 
     backend: Literal["camera"]
-    camera: device_type("camera")
-    """the camera facing the person (its own, besides the table camera)"""
+    person_camera: device_type("camera")
+    """the camera facing the person (its own, besides the table camera); not named camera:
+    a key named as the backend would be taken for it in messages"""
     rate_hz: number(1, 60) = 12.0
     """frames a second at most (of the HAL's clock); the estimate is kept between frames"""
     stride: number(1, 8, integer=True) = 1
@@ -459,7 +460,7 @@ class CameraHuman(DeviceConfig):
     def make(self, ctx: BuildContext) -> Any:
         from hardware.tracking import CameraHumanSensor, TrackerParams
 
-        camera = self.camera.make(ctx)
+        camera = self.person_camera.make(ctx)
         camera.name = "human"  # its faults are the person sensor's
         floor = ctx.safety.separation.floor_z_m if ctx.safety is not None else -0.75
         params = TrackerParams(

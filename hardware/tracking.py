@@ -49,7 +49,9 @@ class TrackerParams:
     min_points: int = 120
     min_top_m: float = 1.0  # above the floor: a cluster reaching this high is a person
     robot_margin_m: float = 0.02
+    join_m: float = 0.12  # a part this close to the person is theirs (an arm seen apart)
     torso_search_m: float = 0.17  # around the head: the torso, not the arms beside it
+    hand_out_m: float = 0.21  # an extremity nearer the body's axis is its torso, not a hand
     hand_cap_m: float = 0.03
     hand_offset_m: float = 0.02
     hand_drop_m: float = 0.035
@@ -78,11 +80,13 @@ def frame_points(frame: RGBDFrame, stride: int, max_range_m: float) -> np.ndarra
 
 
 class RobotBoxes:
-    """The FR3's links as boxes (its collision meshes' bounding boxes), posed from joint
-    angles: points inside one belong to the robot, not the person."""
+    """The FR3's links as their convex collision meshes, posed from joint angles: points
+    inside one (or within a margin of it) belong to the robot, not the person. A bounding box
+    around each mesh picks the points worth the exact test."""
 
     def __init__(self) -> None:
         import mujoco
+        from scipy.spatial import ConvexHull
 
         from hardware.fr3 import arm_mjcf
 
@@ -92,6 +96,11 @@ class RobotBoxes:
         m = self.model
         self.geoms = np.array([g for g in range(m.ngeom)
                                if m.geom_contype[g] and m.geom_type[g] == mujoco.mjtGeom.mjGEOM_MESH])
+        self.planes = []  # per geom: the hull's faces (normal, offset) in the geom's frame
+        for g in self.geoms:
+            mesh = m.geom_dataid[g]
+            start, count = m.mesh_vertadr[mesh], m.mesh_vertnum[mesh]
+            self.planes.append(ConvexHull(m.mesh_vert[start:start + count]).equations)
 
     def inside(self, points: np.ndarray, q: np.ndarray, gripper_width_m: float,
                margin_m: float) -> np.ndarray:
@@ -106,11 +115,15 @@ class RobotBoxes:
             return hit
         p = points[idx]
         inside = np.zeros(len(idx), dtype=bool)
-        for g in self.geoms:
+        for g, planes in zip(self.geoms, self.planes):
             rot = d.geom_xmat[g].reshape(3, 3)
-            centre = d.geom_xpos[g] + rot @ m.geom_aabb[g][:3]
-            local = np.abs((p - centre) @ rot)
-            inside |= np.all(local <= m.geom_aabb[g][3:] + margin_m, axis=1)
+            local = (p - d.geom_xpos[g]) @ rot
+            box = np.all(np.abs(local - m.geom_aabb[g][:3]) <= m.geom_aabb[g][3:] + margin_m,
+                         axis=1)
+            cand = np.nonzero(box & ~inside)[0]
+            if len(cand):
+                gap = local[cand] @ planes[:, :3].T + planes[:, 3]
+                inside[cand[gap.max(axis=1) <= margin_m]] = True
         hit[idx] = inside
         return hit
 
@@ -126,8 +139,9 @@ def person_points(points: np.ndarray, params: TrackerParams, q: np.ndarray | Non
     that rises to a standing person's head (none: an empty array)."""
     p = params
     z = points[:, 2]
-    over_table = (points[:, 0] > p.table_x_m[0]) & (points[:, 0] < p.table_x_m[1]) & \
-        (points[:, 1] > p.table_y_m[0]) & (points[:, 1] < p.table_y_m[1])
+    edge = 0.03  # the table's edges and sides, seen at a slant, with depth noise
+    over_table = (points[:, 0] > p.table_x_m[0] - edge) & (points[:, 0] < p.table_x_m[1] + edge) \
+        & (points[:, 1] > p.table_y_m[0] - edge) & (points[:, 1] < p.table_y_m[1] + edge)
     keep = (z > p.floor_z_m + 0.03) & ~(over_table & (z < p.table_z_m + 0.015))
     pts = points[keep]
     if q is not None and len(pts):
@@ -150,7 +164,30 @@ def person_points(points: np.ndarray, params: TrackerParams, q: np.ndarray | Non
     if not tall.any():
         return np.zeros((0, 3))
     best = int(np.argmax(np.where(tall, counts, -1)))
-    return pts[point_label == best]
+    person = point_label == best
+    # an arm whose shoulder the head or the torso hides is a cluster of its own: join what
+    # comes within join_m of the person, but not what lies on the table (the objects)
+    from scipy.spatial import cKDTree
+
+    for _ in range(2):
+        tree = cKDTree(pts[person])
+        joined = False
+        for label in np.nonzero(counts >= 10)[0]:
+            if label == 0 or person[point_label == label].any():
+                continue
+            part = pts[point_label == label]
+            on_table = part[:, 2].max() < p.table_z_m + 0.15 and \
+                np.all((part[:, 0] > p.table_x_m[0]) & (part[:, 0] < p.table_x_m[1]) &
+                       (part[:, 1] > p.table_y_m[0]) & (part[:, 1] < p.table_y_m[1]))
+            if on_table:
+                continue
+            dist, _ = tree.query(part, distance_upper_bound=p.join_m)
+            if np.isfinite(dist).any():
+                person |= point_label == label
+                joined = True
+        if not joined:
+            break
+    return pts[person]
 
 
 def _circle(xy: np.ndarray) -> tuple[np.ndarray, float]:
@@ -202,6 +239,7 @@ def estimate(points: np.ndarray, params: TrackerParams) -> Estimate:
     if len(limbs):
         proj = (limbs[:, :2] - body) @ facing
         tip = int(np.argmax(proj))
+    if len(limbs) and proj[tip] >= p.hand_out_m:  # else only the torso: the hand is hidden
         cap = limbs[(proj > proj[tip] - p.hand_cap_m) &
                     (np.linalg.norm(limbs - limbs[tip], axis=1) < 0.10)]
         hand = cap.mean(axis=0)
@@ -236,7 +274,10 @@ class CameraHumanSensor(HumanSensor):
         self._state: HumanState | None = None
         self._frame_at = -np.inf
         self.last_latency_s: float | None = None  # tracking a frame (s of wall time)
+        self.last_capture_s: float | None = None  # getting the frame (s of wall time)
         self.frames = 0
+        # called with (frame, estimate) after each frame: a bench scores it there
+        self.on_frame: Callable[[RGBDFrame, Estimate], None] | None = None
 
     def connect(self) -> None:
         if not self.camera.is_connected:
@@ -256,13 +297,17 @@ class CameraHumanSensor(HumanSensor):
             raise DeviceNotConnected(f"{self.name}: not connected")
         now = self.clock()
         if self._state is None or now - self._frame_at >= self.period_s - 1e-9:
+            started = time.perf_counter()
             frame = self.camera.capture()
             q = self.arm.joint_state().position if self.arm is not None else None
             width = self.gripper.width() if self.gripper is not None else 0.08
-            started = time.perf_counter()
+            captured = time.perf_counter()
             est = track(frame, self.params, q, width)
-            self.last_latency_s = time.perf_counter() - started
+            self.last_capture_s = captured - started
+            self.last_latency_s = time.perf_counter() - captured
             self.frames += 1
+            if self.on_frame is not None:
+                self.on_frame(frame, est)
             self._frame_at = now
             self._state = HumanState(est.body, est.hand, False, frame.stamp_s, est.height_m)
         return self._state

@@ -17,7 +17,7 @@ devices:
   wrist_camera: {backend: mujoco, name: wrist_cam, width: 320, height: 240}
   human:
     backend: camera
-    camera: {backend: mujoco, name: person_cam, width: 320, height: 240}
+    person_camera: {backend: mujoco, name: person_cam, width: 320, height: 240}
     rate_hz: 12                # of sim time; the estimate is kept between frames
 safety:
   max_tcp_speed_mps: 1.0

@@ -18,6 +18,7 @@ BENCHES = {
     "putback": "app.bench.putback",
     "stopping": "app.bench.stopping",
     "people": "app.bench.people",
+    "tracking": "app.bench.tracking",
 }
 
 
