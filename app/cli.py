@@ -22,6 +22,7 @@ COMMAND_MODULES = [
     "app.commands.console",
     "app.commands.tree",
     "app.commands.calibrate",
+    "app.commands.record",
 ]
 
 

@@ -284,6 +284,156 @@ class NetFT(DeviceConfig):
         return sensor
 
 
+# ---- RealSense and UVC cameras (hardware/realsense/, hardware/uvc.py) ----------------------
+
+
+def _local_device(value: Any, handler):
+    if isinstance(value, bool) or not isinstance(value, (int, str)):
+        raise ValueError("expected a camera index (0 is /dev/video0) or a path")
+    if isinstance(value, int) and value < 0:
+        raise ValueError(f"expected a camera index of 0 or more, got {value}")
+    if isinstance(value, str) and ("://" in value or not value.strip()):
+        raise ValueError(f"expected a local camera or video file, got {value!r} (no streams "
+                         "from the network)")
+    return handler(value)
+
+
+CameraDevice = Annotated[int | str, WrapValidator(_local_device)]
+SIM_CAMERAS = {"camera": "table_cam", "wrist_camera": "wrist_cam"}  # the world's, by kind
+
+
+def _camera_pose(config: Any, ctx: BuildContext, default: Callable | None = None) -> Any:
+    """What gives the camera's pose in the base frame: its calibration file (for an
+    eye-in-hand camera, the arm's TCP pose times the file's transform), else ``default``
+    (a simulated camera's own), else None (``pose()`` then says to calibrate)."""
+    if config.calibration is None:
+        return default
+    from hardware.camera_calibration import load
+
+    where = f"devices.{config.kind}.calibration"
+    calibration = load(config.calibration)
+    if calibration.camera != config.kind:
+        raise ConfigError(f"{where}: {config.calibration} calibrates the "
+                          f"{calibration.camera}, not the {config.kind}")
+    if calibration.mount == "eye_to_hand":
+        return lambda: calibration.transform.copy()
+    arm = ctx.built.get("arm")
+    if arm is None:
+        raise ConfigError(f"{where}: an eye-in-hand calibration needs the profile's arm")
+    return lambda: calibration.camera_pose(arm.ee_pose())
+
+
+@register_device("camera", "realsense")
+class RealSenseCamera(DeviceConfig):
+    """An Intel RealSense D400 through librealsense: colour and depth aligned to colour.
+    simulator: mujoco streams a twin of it (a librealsense software device) from the
+    simulated world; playback: FILE streams a recorded session."""
+
+    backend: Literal["realsense"]
+    serial: Text | None = None
+    """the camera's serial number ('handover hw check' lists it); null: the only camera
+    plugged in. The twin's is sim-camera (sim-wrist_camera)."""
+    width: number(64, 1920, integer=True) = 640
+    """of the colour stream, which depth is aligned to"""
+    height: number(48, 1200, integer=True) = 480
+    fps: Literal[6, 15, 30, 60, 90] = 30
+    depth_width: number(64, 1920, integer=True) | None = None
+    """the depth stream's own resolution (a D435's best is 848x480); null: the colour's"""
+    depth_height: number(48, 1200, integer=True) | None = None
+    emitter: bool = True
+    """the IR projector, which gives depth on blank surfaces"""
+    calibration: Text | None = None
+    """the file 'handover calibrate camera' writes (the camera's pose); without it pose()
+    says to calibrate, and frames carry an unknown (NaN) pose. The twin knows its pose."""
+    simulator: Literal["none", "mujoco"] = "none"
+    playback: Text | None = None
+    """a session 'handover record camera' recorded (.db3; an older librealsense's .bag),
+    played frame by frame from its start, again at its end"""
+    timeout_s: Seconds = 1.0
+
+    @model_validator(mode="after")
+    def _one_source(self):
+        if self.playback is not None and self.simulator != "none":
+            raise ValueError("give playback or simulator, not both")
+        if self.playback is not None:
+            from pathlib import Path
+
+            if Path(self.playback).suffix not in (".db3", ".bag"):
+                raise Problem(f"{self.playback} is not a RealSense recording (.db3 or .bag)",
+                              "playback")
+            if not Path(self.playback).is_file():
+                raise Problem(f"no such recording {self.playback} (make one with 'handover "
+                              "record camera')", "playback")
+        if (self.depth_width is None) != (self.depth_height is None):
+            raise ValueError("give depth_width and depth_height together")
+        return self
+
+    def make(self, ctx: BuildContext) -> Any:
+        from hardware.interfaces import ConnectionFailed
+        from hardware.realsense.driver import PlaybackSource, RealSenseCamera, UsbSource
+
+        default_pose = None
+        if self.playback is not None:
+            source = PlaybackSource(self.playback)
+            try:  # a missing or unreadable recording is a mistake in the profile
+                source.open()
+            except ConnectionFailed as exc:
+                raise ConfigError(f"devices.{self.kind}.playback: {exc}") from None
+            finally:
+                source.close()
+        elif self.simulator == "mujoco":
+            if ctx.world is None or not hasattr(ctx.world, "render"):
+                raise ConfigError(f"devices.{self.kind}.simulator: mujoco needs the simulated "
+                                  "world (a device with the mujoco backend)")
+            from hardware.realsense.twin import RealSenseTwin, TwinSource
+
+            twin = RealSenseTwin(ctx.world, SIM_CAMERAS[self.kind], f"sim-{self.kind}",
+                                 device_name=self.kind)
+            source, default_pose = TwinSource(twin, self.serial), twin.pose
+        else:
+            source = UsbSource(self.serial)
+        return RealSenseCamera(
+            source, name=self.kind, width=self.width, height=self.height, fps=self.fps,
+            depth_width=self.depth_width, depth_height=self.depth_height,
+            emitter=self.emitter, timeout_s=self.timeout_s, clock=ctx.clock,
+            pose=_camera_pose(self, ctx, default_pose),
+            pose_from="calibration" if self.calibration else "simulated world" if default_pose
+            else "unknown")
+
+
+@register_device("wrist_camera", "realsense")
+class RealSenseWristCamera(RealSenseCamera):
+    """A RealSense on the hand (a D405, say); its calibration is eye-in-hand."""
+
+    backend: Literal["realsense"]
+
+
+@register_device("camera", "opencv")
+class OpenCvCamera(DeviceConfig):
+    """A plain UVC camera (a webcam) through OpenCV: colour only, depth unknown (zeros)."""
+
+    backend: Literal["opencv"]
+    device: CameraDevice = 0
+    """a camera index (0 is /dev/video0), a /dev/video* path, or a video file"""
+    width: number(64, 3840, integer=True) | None = None
+    """null: the camera's own"""
+    height: number(48, 2160, integer=True) | None = None
+    fps: number(1, 120) | None = None
+    horizontal_fov_deg: number(20, 170) = 70.0
+    """the lens's horizontal field of view, for the intrinsics (UVC does not report them)"""
+    calibration: Text | None = None
+    """the file 'handover calibrate camera' writes (the camera's pose)"""
+    timeout_s: Seconds = 1.0
+
+    def make(self, ctx: BuildContext) -> Any:
+        from hardware.uvc import UvcCamera
+
+        return UvcCamera(self.device, name=self.kind, width=self.width, height=self.height,
+                         fps=self.fps, horizontal_fov_deg=self.horizontal_fov_deg,
+                         timeout_s=self.timeout_s, clock=ctx.clock,
+                         pose=_camera_pose(self, ctx))
+
+
 # ---- speech in and out (hardware/audio/) ---------------------------------------------------
 
 

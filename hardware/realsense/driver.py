@@ -159,7 +159,7 @@ class RealSenseCamera(Camera):
                  height: int = 480, fps: int = 30, depth_width: int | None = None,
                  depth_height: int | None = None, emitter: bool | None = True,
                  timeout_s: float = 1.0, clock: Callable[[], float] | None = None,
-                 pose: Callable[[], np.ndarray] | None = None,
+                 pose: Callable[[], np.ndarray] | None = None, pose_from: str = "",
                  uncalibrated: str = "") -> None:
         self.source = source
         self.name = name
@@ -169,6 +169,7 @@ class RealSenseCamera(Camera):
         self.timeout_s = timeout_s
         self._clock = clock or time.monotonic
         self._pose = pose
+        self.pose_from = pose_from or ("calibration" if pose else "unknown")
         self._uncalibrated = uncalibrated or (
             f"{name}: no calibration: its pose in the base frame is unknown (set "
             "calibration: FILE, made by 'handover calibrate camera')")
@@ -351,6 +352,14 @@ class RealSenseCamera(Camera):
             raise DeviceFault(f"{self.name}: {exc}") from None
 
     def capture(self) -> RGBDFrame:
+        frame = self.capture_unposed()
+        if self._pose is None:
+            return frame
+        return RGBDFrame(frame.rgb, frame.depth, frame.intrinsics, self.pose(), frame.stamp_s)
+
+    def capture_unposed(self) -> RGBDFrame:
+        """``capture()`` without asking where the camera is (``camera_pose`` is NaN): what
+        a recording or a calibration needs, with nothing else of the HAL connected."""
         with self._lock:
             self._live_sensors()
             try:
@@ -363,10 +372,8 @@ class RealSenseCamera(Camera):
             except RuntimeError as exc:
                 self._close()  # the next capture opens it again
                 raise DeviceFault(f"{self.name}: {exc}") from None
-            stamp = self._clock()
             self.frames += 1
-        pose = UNKNOWN_POSE.copy() if self._pose is None else self.pose()
-        return RGBDFrame(rgb, depth, self._intrinsics, pose, stamp)
+            return RGBDFrame(rgb, depth, self._intrinsics, UNKNOWN_POSE.copy(), self._clock())
 
     def _wait(self):
         """The next complete frameset (depth and colour), within ``timeout_s``."""
@@ -412,4 +419,4 @@ class RealSenseCamera(Camera):
                 "fx": round(k.fx, 2), "depth_scale_m": self._depth_scale,
                 "depth_min_m": round(float(valid.min()), 3) if valid.size else None,
                 "depth_max_m": round(float(valid.max()), 3) if valid.size else None,
-                "calibrated": self._pose is not None}
+                "pose": self.pose_from}
