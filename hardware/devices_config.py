@@ -154,8 +154,6 @@ class MujocoCamera(DeviceConfig):
     """person_cam: behind the robot, high, watching where people stand (human: camera)"""
     width: number(64, 1920, integer=True) = 640
     height: number(48, 1200, integer=True) = 480
-    calibration: Text | None = None
-    """the file 'handover calibrate camera' writes (the simulated camera knows its pose)"""
 
     def make(self, ctx: BuildContext) -> Any:
         from hardware.mujoco.devices import MujocoCamera
