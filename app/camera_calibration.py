@@ -386,16 +386,16 @@ def calibrate(hal, camera: str, poses: int = DEFAULT_POSES, seed: int = 0,
 
 
 def truth_error(hal, camera: str, calibration: CameraCalibration) -> dict:
-    """For a simulated camera, how far the result is from its true pose (translation mm,
-    rotation degrees); nothing for a real one."""
+    """For a simulated camera (a MuJoCo one, or a twin whose pose is the world's), how far the
+    result is from its true pose (translation mm, rotation degrees); nothing for a real one."""
     cam = getattr(hal, camera)
     if hal.world is None:
         return {}
     from hardware.mujoco.devices import MujocoCamera
 
-    if not isinstance(cam, MujocoCamera):
+    if not isinstance(cam, MujocoCamera) and getattr(cam, "pose_from", "") != "simulated world":
         return {}
-    true_pose = cam.pose()  # the simulator's own (MujocoWorld.camera_pose_cv)
+    true_pose = cam.pose()  # the simulator's own (MujocoWorld.camera_pose_cv), or a twin's
     ee = hal.arm.ee_pose() if calibration.mount == "eye_in_hand" else None
     mm, deg = pose_difference(calibration.camera_pose(ee), true_pose)
     return {"truth_translation_error_mm": round(mm, 3), "truth_rotation_error_deg": round(deg, 4)}

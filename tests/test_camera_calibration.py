@@ -33,20 +33,22 @@ from hardware.profile import load_profile
 SIM = REPO / "profiles" / "sim.yaml"
 
 
-def sim_profile(tmp_path, devices: dict | None = None, **camera) -> str:
-    """A copy of the sim profile with ``camera`` fields added to its table camera (and
-    ``devices`` replaced)."""
+def sim_profile(tmp_path, devices: dict | None = None) -> str:
+    """A copy of the sim profile with ``devices`` replaced."""
     data = yaml.safe_load(SIM.read_text())
-    data["devices"]["camera"].update(camera)
     data["devices"].update(devices or {})
     path = tmp_path / "sim_calibrated.yaml"
     path.write_text(yaml.safe_dump(data))
     return str(path)
 
 
-def test_four_poses_find_the_table_camera_and_write_the_profiles_file(tmp_path, capsys):
+def test_four_poses_find_the_table_camera_and_the_profile_then_knows_where_it_is(
+        tmp_path, capsys):
+    """On a RealSense (the twin: librealsense fed with the simulated camera's frames) whose
+    calibration file is not there yet; afterwards its pose comes from that file."""
     target = tmp_path / "table_cam.json"
-    profile = sim_profile(tmp_path, calibration=str(target))
+    profile = sim_profile(tmp_path, {"camera": {"backend": "realsense", "simulator": "mujoco",
+                                                "calibration": str(target)}})
     before = (tmp_path / "sim_calibrated.yaml").read_text()
     status = app.cli.main(["calibrate", "camera", "--profile", profile, "--poses", "4",
                            "--seed", "0", "--json"])
@@ -59,19 +61,17 @@ def test_four_poses_find_the_table_camera_and_write_the_profiles_file(tmp_path, 
     assert result["truth_translation_error_mm"] < 3.0
     assert result["truth_rotation_error_deg"] < 0.3
     assert result["reprojection_rms_px"] < 0.5
+    assert (tmp_path / "sim_calibrated.yaml").read_text() == before  # never into the profile
     calibration = load(target)
     assert calibration.mount == "eye_to_hand" and calibration.poses_used == 4
-    true_pose = np.eye(4)  # the table camera of the demo scene, OpenCV's axes
-    cam = DEMO_SCENE.camera
-    forward = np.subtract(cam.look_at, cam.position) / np.linalg.norm(
-        np.subtract(cam.look_at, cam.position))
-    right = np.cross(forward, [0.0, 0.0, 1.0])
-    right /= np.linalg.norm(right)
-    true_pose[:3, :3] = np.column_stack([right, np.cross(forward, right), forward])
-    true_pose[:3, 3] = cam.position
-    mm, deg = pose_difference(calibration.camera_pose(), true_pose)
+    hal = build_hal(load_profile(profile))
+    hal.connect()
+    try:
+        assert hal.camera.pose_from == "calibration"
+        mm, deg = pose_difference(hal.camera.pose(), hal.world.camera_pose_cv("table_cam"))
+    finally:
+        hal.disconnect()
     assert mm < 3.0 and deg < 0.3
-    assert (tmp_path / "sim_calibrated.yaml").read_text() == before  # never into the profile
 
 
 def test_a_board_nobody_sees_is_refused_in_one_line_and_nothing_is_written(
@@ -92,8 +92,8 @@ def test_a_board_nobody_sees_is_refused_in_one_line_and_nothing_is_written(
     (["--poses", "3", "--out", "x.json"], "argument --poses: at least 4 poses are needed, got 3"),
     (["--camera", "eye"], "argument --camera: invalid choice: 'eye'"),
     (["--out", "/nowhere/cal.json"], "/nowhere/cal.json: directory /nowhere does not exist"),
-    ([], "devices.camera names no calibration file: set its calibration: FILE or give "
-         "--out FILE"),
+    ([], "devices.camera names no calibration file: give --out FILE (a mujoco camera has no "
+         "calibration: field)"),
     (["--real-arm", "--out", "x.json"],
      "camera is a MuJoCo stand-in, which does not see the real arm"),
 ])

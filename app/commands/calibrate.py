@@ -5,6 +5,7 @@ camera's ``calibration:`` field names, or ``--out``. The profile itself is never
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -67,12 +68,23 @@ def target_file(profile, camera: str, out: str | None) -> Path:
                        "real arm: there is nothing to calibrate", prog=PROG)
     named = out or getattr(config, "calibration", None)
     if not named:
-        raise BadInput(f"{profile.path}: devices.{camera} names no calibration file: set its "
-                       "calibration: FILE or give --out FILE", prog=PROG)
+        how = ("set its calibration: FILE or give --out FILE" if "calibration" in
+               type(config).model_fields else f"give --out FILE (a {config.backend} {camera} "
+               "has no calibration: field)")
+        raise BadInput(f"{profile.path}: devices.{camera} names no calibration file: {how}",
+                       prog=PROG)
     target = Path(named)
     if not target.parent.is_dir():
         raise BadInput(f"{target}: directory {target.parent} does not exist", prog=PROG)
     return target
+
+
+def uncalibrated(profile, camera: str):
+    """The profile without ``camera``'s calibration file: the calibration makes that file (the
+    first time it is not there yet) and needs only the camera's frames."""
+    devices = dict(profile.devices)
+    devices[camera] = {k: v for k, v in devices[camera].items() if k != "calibration"}
+    return dataclasses.replace(profile, devices=devices)
 
 
 def run_camera(args: argparse.Namespace) -> int:
@@ -86,7 +98,8 @@ def run_camera(args: argparse.Namespace) -> int:
     mount = MOUNTS[args.camera].replace("_", "-")
     progress(f"calibrating {args.camera} ({mount}) on profile {profile.name}: {args.poses} "
              f"poses, seed {args.seed}")
-    hal = build_hal(profile, scene=calibration_scene(args.camera), seed=args.seed)
+    hal = build_hal(uncalibrated(profile, args.camera), scene=calibration_scene(args.camera),
+                    seed=args.seed)
     try:
         hal.connect()
         outcome = calibrate(hal, args.camera, args.poses, args.seed, progress)
