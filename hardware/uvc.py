@@ -176,6 +176,8 @@ class UvcCamera(Camera):
             while self._frame is None or (fresh and self._frame_count <= self._taken):
                 left = deadline - time.monotonic()
                 if left <= 0:
+                    if not self._thread.is_alive():
+                        self._close()  # it ended: the next call opens it again
                     raise DeviceFault(f"{self.name}: no answer within {self.timeout_s:.1f} s "
                                       f"(no frames from {self.description})")
                 self._new_frame.wait(left)

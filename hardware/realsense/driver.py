@@ -383,6 +383,7 @@ class RealSenseCamera(Camera):
                 pass
         self.source.before_wait()
         deadline = time.monotonic() + self.timeout_s
+        incomplete = False  # a frameset of one stream came (the syncer's first ones)
         while True:
             fault = self._notified or self.source.fault()
             if fault:
@@ -396,10 +397,12 @@ class RealSenseCamera(Camera):
                 if frames.first_or_default(r.stream.depth) and \
                         frames.first_or_default(r.stream.color):
                     return frames
-                self.source.before_wait()  # one stream alone (the syncer's first): once more
-            if not ok and self.source.sequential and self._at_end():
-                self._reopen()  # the end of a recording: from its start again
+                incomplete = True
+            elif incomplete:  # nothing more queued: ask the twin for one more frame
+                incomplete = False
                 self.source.before_wait()
+            elif self.source.sequential and self._at_end():
+                self._reopen()  # the end of a recording: from its start again
         self._close()  # the next capture opens the device again: it may have been unplugged
         raise DeviceFault(f"{self.name}: no answer within {self.timeout_s:.1f} s (no frames "
                           f"from {self.source.description})")

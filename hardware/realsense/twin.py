@@ -25,7 +25,8 @@ import numpy as np
 from hardware.interfaces import HardwareError
 from hardware.realsense.driver import Source, pick_device, rs
 
-# D435 modes (width, height) at 30 and 15 Hz
+# D435 modes (width, height) at 30 and 15 Hz; the twin offers those the world's offscreen
+# framebuffer can render (640x480 by default)
 DEPTH_MODES = ((848, 480), (640, 480), (424, 240), (320, 240))
 COLOUR_MODES = ((1280, 720), (640, 480), (424, 240), (320, 240))
 RATES = (30, 15)
@@ -36,13 +37,14 @@ class RealSenseTwin:
     """One simulated RealSense on a world camera (``table_cam``, ``wrist_cam``)."""
 
     def __init__(self, world: Any, camera: str = "table_cam", serial: str = "TWIN-0001",
-                 device_name: str = "camera", extra_modes: tuple[tuple[int, int], ...] = ()
-                 ) -> None:
+                 device_name: str = "camera") -> None:
         self.world = world
         self.camera = camera
         self.serial = serial
         self.device_name = device_name  # the HAL name faults are injected under
-        self.extra_modes = tuple(m for m in extra_modes if m not in COLOUR_MODES)
+        # what the world's offscreen framebuffer can render
+        visual = world.model.vis.global_
+        self.fits = lambda mode: mode[0] <= visual.offwidth and mode[1] <= visual.offheight
         self.frame_number = 0
         self.plugged = False
         self.device = None
@@ -61,9 +63,9 @@ class RealSenseTwin:
         self.profiles: dict[tuple, Any] = {}
         uid = 0
         for sensor, stream, fmt, bpp, modes in (
-                (depth, r.stream.depth, r.format.z16, 2, DEPTH_MODES + self.extra_modes),
-                (colour, r.stream.color, r.format.rgb8, 3, COLOUR_MODES + self.extra_modes)):
-            for width, height in modes:
+                (depth, r.stream.depth, r.format.z16, 2, DEPTH_MODES),
+                (colour, r.stream.color, r.format.rgb8, 3, COLOUR_MODES)):
+            for width, height in filter(self.fits, modes):
                 for fps in RATES:
                     vs = r.video_stream()
                     vs.type, vs.index, vs.uid = stream, 0, uid
