@@ -55,8 +55,9 @@ def arm_mjcf() -> str:
     ET.SubElement(hand, "site", name="ft_site", pos="0 0 0", size="0.01", group="4")
     ET.SubElement(hand, "site", name=TCP_FRAME, pos=f"0 0 {TCP_OFFSET_M}", size="0.005",
                   group="4")
+    # MuJoCo cameras look along their -z (x cross y): this one along the fingers, +z of the hand
     ET.SubElement(hand, "camera", name="wrist_cam", pos="0.05 0 0.02", fovy="70",
-                  xyaxes="0 -1 0 1 0 0")
+                  xyaxes="0 -1 0 -1 0 0")
     for body in root.iter("body"):
         if body.get("name") in ("left_finger", "right_finger"):
             for geom in body.findall("geom"):
