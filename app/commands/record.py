@@ -35,8 +35,7 @@ def _check_out(out: str, prog: str) -> Path:
     path = Path(out)
     if path.suffix == ".bag":
         raise BadInput(f"--out {out}: librealsense 2.59 records ROS 2 bags: name it "
-                       f"{path.with_suffix('.db3').name} (older .bag files still play back)",
-                       prog)
+                       f"{path.with_suffix('.db3').name}", prog)
     if path.suffix != ".db3":
         raise BadInput(f"--out {out}: a recording is a .db3 file", prog)
     if path.exists():
