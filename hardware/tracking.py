@@ -3,9 +3,11 @@
 Depth segmentation, no learned model (MediaPipe's pose weights would pull jax and an old
 protobuf into the distribution, and a person's 3-D hand still needs depth): each frame's depth
 pixels go to the base frame with the camera's pose; the floor, the table top (and what lies
-below it), the arm itself (boxes around its links' collision meshes, posed from its joint
+below it), the arm itself (inside its links' convex collision meshes, posed from its joint
 state) and anything out of range are dropped; what is left is clustered in a voxel grid; the
-person is the biggest cluster that rises as high as a standing person's head. Then:
+person is the biggest cluster that rises as high as a standing person's head, with the parts
+that come within ``join_m`` of it (an arm whose shoulder the head hides), not the objects on
+the table. Then:
 
 - height: the top of the cluster above the floor;
 - body: the axis of the torso (a circle fitted to its visible surface in a band of heights
@@ -14,7 +16,8 @@ person is the biggest cluster that rises as high as a standing person's head. Th
 - hand: the person's extremity toward the robot (along the line from their body to the
   robot's base, the way a person at the table faces), the middle of its last few centimetres,
   set back by ``hand_offset_m`` to the hand's centre and ``hand_drop_m`` down (a camera
-  looking down on the table sees the hand's upper side).
+  looking down on the table sees the hand's upper side); none when nothing reaches out past
+  ``hand_out_m`` from the body's axis (the hand is hidden, behind the object or the arm).
 
 Whether the hand is closed is not estimated (``hand_closed`` is always False): the tree never
 reads it. It lets go on the F/T sensor's pull with the hand near the object, and its safety
@@ -79,7 +82,7 @@ def frame_points(frame: RGBDFrame, stride: int, max_range_m: float) -> np.ndarra
     return cam @ pose[:3, :3].T + pose[:3, 3]
 
 
-class RobotBoxes:
+class RobotShape:
     """The FR3's links as their convex collision meshes, posed from joint angles: points
     inside one (or within a margin of it) belong to the robot, not the person. A bounding box
     around each mesh picks the points worth the exact test."""
@@ -129,8 +132,8 @@ class RobotBoxes:
 
 
 @functools.lru_cache(maxsize=1)
-def robot_boxes() -> RobotBoxes:
-    return RobotBoxes()
+def robot_shape() -> RobotShape:
+    return RobotShape()
 
 
 def person_points(points: np.ndarray, params: TrackerParams, q: np.ndarray | None = None,
@@ -145,7 +148,7 @@ def person_points(points: np.ndarray, params: TrackerParams, q: np.ndarray | Non
     keep = (z > p.floor_z_m + 0.03) & ~(over_table & (z < p.table_z_m + 0.015))
     pts = points[keep]
     if q is not None and len(pts):
-        pts = pts[~robot_boxes().inside(pts, q, gripper_width_m, p.robot_margin_m)]
+        pts = pts[~robot_shape().inside(pts, q, gripper_width_m, p.robot_margin_m)]
     if len(pts) < p.min_points:
         return np.zeros((0, 3))
     from scipy import ndimage

@@ -157,11 +157,16 @@ def frame_figures(prefix: str, rows: list[dict]) -> dict:
            f"{prefix}_body_err_p95_m": _p95(r["body"] for r in seen),
            f"{prefix}_hand_err_median_m": _median(r["hand"] for r in seen),
            f"{prefix}_hand_err_p95_m": _p95(r["hand"] for r in seen),
-           f"{prefix}_height_err_p95_m": _p95(r["height"] for r in seen)}
+           f"{prefix}_height_err_p95_m": _p95(r["height"] for r in seen),
+           f"{prefix}_hand_unseen_pct": round(100.0 * sum(r["hand"] is None for r in seen)
+                                              / len(seen), 2) if seen else None}
     reaching = [r for r in seen if r.get("phase") in REACHING]
     if prefix == "runs":
         out["runs_hand_err_p95_reaching_m"] = _p95(r["hand"] for r in reaching)
         out["runs_reaching_frames"] = len(reaching)
+        out["runs_hand_unseen_reaching_pct"] = round(
+            100.0 * sum(r["hand"] is None for r in reaching) / len(reaching), 2) \
+            if reaching else None
     signed = np.array([r["signed_hand"] for r in seen if r.get("signed_hand") is not None])
     if len(signed):
         out[f"{prefix}_hand_bias_m"] = [round(float(v), 4) for v in signed.mean(axis=0)]
