@@ -8,6 +8,7 @@ A new backend: a class below, before ``Devices``, with ``backend: Literal["name"
 ``make``, decorated ``@register_device("kind", "name")``.
 """
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Annotated, Any, ClassVar, Literal, Union
@@ -31,6 +32,7 @@ class BuildContext:
     safety: Any = None  # the profile's SafetyLimits
     devices: Any = None  # the profile's Devices: the other devices' configs
     built: dict[str, Any] = field(default_factory=dict)  # the devices made so far, by name
+    owner: str | None = None  # making a device's own camera: that device's name
 
     @property
     def simulator(self) -> Any:
@@ -308,11 +310,12 @@ def _camera_pose(config: Any, ctx: BuildContext, default: Callable | None = None
         return default
     from hardware.camera_calibration import load
 
-    where = f"devices.{config.kind}.calibration"
+    device = ctx.owner or config.kind  # a person sensor's camera is calibrated as "human"
+    where = f"devices.{device}.{'person_camera.' if ctx.owner else ''}calibration"
     calibration = load(config.calibration)
-    if calibration.camera != config.kind:
+    if calibration.camera != device:
         raise ConfigError(f"{where}: {config.calibration} calibrates the "
-                          f"{calibration.camera}, not the {config.kind}")
+                          f"{calibration.camera}, not the {device}")
     if calibration.mount == "eye_to_hand":
         return lambda: calibration.transform.copy()
     arm = ctx.built.get("arm")
@@ -608,7 +611,7 @@ class CameraHuman(DeviceConfig):
     def make(self, ctx: BuildContext) -> Any:
         from hardware.tracking import CameraHumanSensor, TrackerParams
 
-        camera = self.person_camera.make(ctx)
+        camera = self.person_camera.make(dataclasses.replace(ctx, owner=self.kind))
         camera.name = "human"  # its faults are the person sensor's
         floor = ctx.safety.separation.floor_z_m if ctx.safety is not None else -0.75
         params = TrackerParams(

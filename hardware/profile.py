@@ -188,11 +188,18 @@ def load_profile(name_or_path: str) -> Profile:
     safety = SafetyLimits(s.max_tcp_speed_mps, s.reduced_tcp_speed_mps, s.max_contact_force_n,
                           s.zones_m.intimate, s.zones_m.personal, s.zones_m.social,
                           tuple(dict.fromkeys(s.collaboration)), s.separation)
-    placeholders = tuple((f"devices.{name}.{key}", value[1:-1].strip())
-                         for name, fields in devices.items() for key, value in fields.items()
-                         if is_placeholder(value))
+    placeholders = tuple(_placeholders(devices, "devices"))
     return Profile(top.name, path, top.description, (top.world or World()).model_dump(),
                    devices, safety, placeholders)
+
+
+def _placeholders(fields: dict, where: str):
+    """(dotted field, what it asks for) of each ``<placeholder>``, in nested configs too."""
+    for key, value in fields.items():
+        if isinstance(value, dict):
+            yield from _placeholders(value, f"{where}.{key}")
+        elif is_placeholder(value):
+            yield f"{where}.{key}", value[1:-1].strip()
 
 
 def list_profiles() -> list[Path]:

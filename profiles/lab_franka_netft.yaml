@@ -1,23 +1,20 @@
-# Lab template: a real FR3 with Franka Hand (FCI enabled in Desk) and an ATI Net F/T at the
-# wrist, by address. It is a template: `hw check`, `run` and the console refuse it until the
-# <placeholders> are filled in. Copy it (e.g. to profiles/my_lab.yaml), set devices.arm.host
-# and devices.ft_sensor.address, then `handover hw check --profile my_lab`. With no devices
-# on the network the check fails in a few seconds, naming each device and why.
+# Lab template: a real FR3 with Franka Hand (FCI enabled in Desk), an ATI Net F/T at the wrist,
+# a RealSense over the table and one watching the person, a microphone and a speaker. Nothing
+# in it is simulated. It is a template: `hw check`, `run` and the console refuse it until the
+# <placeholders> are filled in. Copy it (e.g. to profiles/my_lab.yaml), fill them in, calibrate
+# the cameras, then `handover hw check --profile my_lab`. With no devices there the check
+# fails in a few seconds, naming each device and why. The README's "A lab" section goes
+# through it step by step.
 #
 # Before a run: the FR3's FCI address is the one set in Desk (Settings -> Network); the host
 # needs a realtime kernel for `realtime: true`. The Net F/T's RDT output rate is set on its web
 # page (Communications -> RDT Output Rate); with calibration_url the driver sets it to rate_hz
 # (comm.cgi?comrdtrate=...) and checks it took; the counts per force/torque come from the same
-# netftapi2.xml (cfgcpf/cfgcpt), so they need not be copied here.
-#
-# Not drivers yet (hardware/ has none for real ones): the RGB-D camera and the person tracker.
-# They are MuJoCo stand-ins below, so that the template validates; replace them when drivers
-# for the lab's camera exist.
+# netftapi2.xml (cfgcpf/cfgcpt), so they need not be copied here. A camera's serial is printed
+# on it and listed by `rs-enumerate-devices`; its calibration file is what
+# `handover calibrate camera` writes (the table camera: the board on the hand).
 name: lab_franka_netft
-description: Lab template - real FR3 and Franka Hand, ATI Net F/T; camera and person simulated
-world:
-  timestep_s: 0.001
-  depth_noise_m: 0.0005
+description: Lab template - real FR3 and Franka Hand, ATI Net F/T, RealSense cameras, microphone
 devices:
   arm:
     backend: franka
@@ -38,8 +35,26 @@ devices:
     rate_hz: 500
     timeout_s: 0.5
     frame: ft_sensor
-  camera: {backend: mujoco, name: table_cam, width: 640, height: 480}
-  human: {backend: mujoco}
+  camera:
+    backend: realsense
+    serial: <your table camera's serial number>
+    width: 640
+    height: 480
+    fps: 30
+    calibration: lab_table_camera.json   # handover calibrate camera --profile my_lab
+  human:
+    backend: camera                     # the person from depth frames: body, hand, height
+    person_camera:                      # behind or beside the arm, looking at where people stand
+      backend: realsense
+      serial: <your person camera's serial number>
+      width: 640
+      height: 480
+      fps: 30
+      calibration: lab_person_camera.json   # its pose in the base frame (see the README)
+    rate_hz: 15
+    table_x_m: [0.10, 1.00]             # the table top in the base frame (m): measure yours
+    table_y_m: [-0.65, 0.65]
+    table_z_m: 0.0
   speech_in: {backend: microphone}
   speech_out: {backend: pyttsx3}
 safety:

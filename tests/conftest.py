@@ -126,9 +126,19 @@ def lab_profile_on_loopback(directory: Path) -> str:
     from hardware.franka.sim import free_loopback_host
     from hardware.profile import PROFILES_DIR
 
+    import numpy as np
+
+    from hardware.camera_calibration import CameraCalibration, save
+
     data = yaml.safe_load((PROFILES_DIR / "lab_franka_netft.yaml").read_text())
     data["devices"]["arm"]["host"] = free_loopback_host()
     data["devices"]["ft_sensor"]["address"] = free_loopback_host()
+    cameras = {"camera": data["devices"]["camera"],
+               "human": data["devices"]["human"]["person_camera"]}
+    for i, (name, camera) in enumerate(cameras.items()):
+        camera["serial"] = f"00000000000{i + 1}"  # no such camera on this machine
+        camera["calibration"] = str(save(CameraCalibration(name, "eye_to_hand", np.eye(4)),
+                                         directory / f"{name}.json"))
     del data["devices"]["speech_in"]  # the microphone has tests of its own
     path = directory / "lab_on_loopback.yaml"
     path.write_text(yaml.safe_dump(data))

@@ -72,6 +72,9 @@ def test_lab_profile_fails_quickly_naming_each_absent_device(tmp_path):
     for name, address in (("arm", arm_host), ("gripper", arm_host), ("ft_sensor", netft)):
         assert not devices[name]["ok"] and address in devices[name]["error"], devices[name]
         assert devices[name]["error"].startswith(name)
+    for name, serial in (("camera", "000000000001"), ("human", "000000000002")):
+        assert not devices[name]["ok"] and devices[name]["error"].startswith(name)
+        assert f"no RealSense camera with serial {serial}" in devices[name]["error"]
     assert time.monotonic() - t0 < 30
     assert not sim_processes(arm_host)
 
@@ -96,7 +99,8 @@ def test_profiles_lists_the_lab_template_as_a_template():
     rows = {r["profile"]: r for r in map(json.loads, result.stdout.splitlines())}
     lab = rows["lab_franka_netft"]
     assert lab["valid"] and lab["template"]
-    assert lab["to_fill_in"] == ["devices.arm.host", "devices.ft_sensor.address"]
+    assert lab["to_fill_in"] == ["devices.arm.host", "devices.ft_sensor.address",
+                                 "devices.camera.serial", "devices.human.person_camera.serial"]
     assert not rows["sim"]["template"] and not rows["franka_sim"]["template"]
     text = subprocess.run([sys.executable, "-m", "app", "profiles"], capture_output=True,
                           text=True, timeout=60, check=True).stdout

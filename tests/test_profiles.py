@@ -207,7 +207,10 @@ def test_a_template_validates_and_build_hal_refuses_it():
     from hardware.hal import build_hal
 
     profile = load_profile("lab_franka_netft")
-    assert profile.placeholders == (("devices.arm.host", "your FR3's FCI address"),
-                                    ("devices.ft_sensor.address", "your Net F/T's address"))
+    assert profile.placeholders == (
+        ("devices.arm.host", "your FR3's FCI address"),
+        ("devices.ft_sensor.address", "your Net F/T's address"),
+        ("devices.camera.serial", "your table camera's serial number"),
+        ("devices.human.person_camera.serial", "your person camera's serial number"))
     with pytest.raises(ConfigError, match="is a template: copy it"):
         build_hal(profile)
