@@ -225,7 +225,7 @@ def test_a_recorded_session_plays_back_frame_for_frame_and_again(hal, tmp_path):
                 player.pose()  # a recording alone does not know where the camera was
         return frames
 
-    played = play(8)
+    played = play(8)  # six frames, then from the start again
     for live, back in zip(recorded, played):
         assert np.array_equal(live.depth, back.depth) and np.array_equal(live.rgb, back.rgb)
     assert back.intrinsics == live.intrinsics and np.isnan(back.camera_pose).all()

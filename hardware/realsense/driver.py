@@ -23,6 +23,7 @@ all NaN.
 
 from __future__ import annotations
 
+import collections
 import json
 import threading
 import time
@@ -46,6 +47,7 @@ from hardware.interfaces import (
 CONTEXT_SETTINGS = {"dds": False}
 UNKNOWN_POSE = np.full((4, 4), np.nan)
 _POLL_S = 0.02  # how often a waiting capture looks for a fault notification
+RECORDED_QUEUE = 30  # a recording's frames kept per stream, read ahead of capture()
 
 
 def rs():
@@ -185,6 +187,14 @@ class RealSenseCamera(Camera):
         self._intrinsics: Intrinsics | None = None
         self._depth_scale: float | None = None
         self._notified: str | None = None
+        self._singles: dict = {}  # stream -> a frame the syncer let go of alone
+        self._composer = self._composed = None
+        self._pending: list = []  # the frames _compose was given, waiting for their pair
+        # a recording's frames by stream, in order, and the condition its callbacks signal
+        self._recorded: dict = {}
+        self._arrived = threading.Condition()
+        self._closing = False
+        self._half_period_ms = 500.0 / fps
         self.frames = 0  # framesets delivered since connect
 
     # ------------------------------------------------------------ lifecycle
@@ -209,7 +219,10 @@ class RealSenseCamera(Camera):
             return
         r = rs()
         try:
-            device = self.source.open()
+            try:
+                device = self.source.open()
+            except ConnectionFailed as exc:
+                raise ConnectionFailed(f"{self.name}: {exc}") from None
             if self.record_to is not None:
                 self._recorder = r.recorder(str(self.record_to), device)
                 device = self._recorder
@@ -226,12 +239,25 @@ class RealSenseCamera(Camera):
             self._notified = None
             self._syncer = r.syncer(2)
             self._align = r.align(r.stream.color)
+            self._singles, self._pending = {}, []
+            self._composed = r.frame_queue(2, keep_frames=True)
+            self._composer = r.processing_block(self._compose)
+            self._composer.start(self._composed)
+            self._half_period_ms = 500.0 / colour_profile.fps()
+            self._recorded = {r.stream.depth: collections.deque(),
+                              r.stream.color: collections.deque()}
+            self._closing = False
+            playback = device.as_playback() if device.is_playback() else None
+            if playback is not None:
+                playback.pause()  # until both streams listen: the first frames are not lost
             for sensor, profile in ((depth_sensor, depth_profile),
                                     (colour_sensor, colour_profile)):
                 sensor.set_notifications_callback(self._on_notification)
                 sensor.open(profile)
                 self._sensors.append(sensor)
-                sensor.start(self._syncer)
+                sensor.start(self._on_recorded_frame if self.source.sequential else self._syncer)
+            if playback is not None:
+                playback.resume()
             self._device = device
             self._streaming = True
         except HardwareError:
@@ -242,6 +268,9 @@ class RealSenseCamera(Camera):
             raise ConnectionFailed(f"{self.name}: {self.source.description}: {exc}") from None
 
     def _close(self) -> None:
+        with self._arrived:  # a recording's callbacks waiting for room give up
+            self._closing = True
+            self._arrived.notify_all()
         for sensor in self._sensors:
             for step in (sensor.stop, sensor.close):
                 try:
@@ -250,6 +279,8 @@ class RealSenseCamera(Camera):
                     pass  # unplugged, or never started: it is released either way
         self._sensors = []
         self._syncer = self._align = self._device = None
+        self._composer = self._composed = None
+        self._singles = {}
         self._recorder = None  # the recorder writes its file out when it goes
         self._streaming = False
         self.source.close()
@@ -349,7 +380,7 @@ class RealSenseCamera(Camera):
         try:
             self._open()
         except ConnectionFailed as exc:
-            raise DeviceFault(f"{self.name}: {exc}") from None
+            raise DeviceFault(str(exc)) from None
 
     def capture(self) -> RGBDFrame:
         frame = self.capture_unposed()
@@ -373,7 +404,23 @@ class RealSenseCamera(Camera):
                 self._close()  # the next capture opens it again
                 raise DeviceFault(f"{self.name}: {exc}") from None
             self.frames += 1
-            return RGBDFrame(rgb, depth, self._intrinsics, UNKNOWN_POSE.copy(), self._clock())
+            return RGBDFrame(rgb, depth, self._intrinsics, UNKNOWN_POSE.copy(),
+                             self._stamp(colour_frame))
+
+    def _stamp(self, frame) -> float:
+        """When the frame was taken, on the HAL clock: a frame stamped in the host's time
+        (a D400's global time, the default) is dated back by its age; any other on arrival."""
+        r = rs()
+        now = self._clock()
+        try:
+            domain = frame.get_frame_timestamp_domain()
+            if domain in (r.timestamp_domain.global_time, r.timestamp_domain.system_time):
+                age = time.time() - frame.get_timestamp() / 1000.0
+                if 0.0 <= age < 1.0:  # (a recording's frames are older: stamped on arrival)
+                    return now - age
+        except RuntimeError:
+            pass
+        return now
 
     def _wait(self):
         """The next complete frameset (depth and colour), within ``timeout_s``."""
@@ -381,9 +428,11 @@ class RealSenseCamera(Camera):
         if not self.source.sequential:  # a live camera: its newest frame, not a queued one
             while self._syncer.poll_for_frames():
                 pass
+            self._singles = {}
         self.source.before_wait()
         deadline = time.monotonic() + self.timeout_s
-        incomplete = False  # a frameset of one stream came (the syncer's first ones)
+        if self.source.sequential:
+            return self._next_recorded(deadline)
         while True:
             fault = self._notified or self.source.fault()
             if fault:
@@ -397,15 +446,89 @@ class RealSenseCamera(Camera):
                 if frames.first_or_default(r.stream.depth) and \
                         frames.first_or_default(r.stream.color):
                     return frames
-                incomplete = True
-            elif incomplete:  # nothing more queued: ask the twin for one more frame
-                incomplete = False
-                self.source.before_wait()
-            elif self.source.sequential and self._at_end():
-                self._reopen()  # the end of a recording: from its start again
+                paired = self._pair(frames)
+                if paired is not None:
+                    return paired
         self._close()  # the next capture opens the device again: it may have been unplugged
         raise DeviceFault(f"{self.name}: no answer within {self.timeout_s:.1f} s (no frames "
                           f"from {self.source.description})")
+
+    def _on_recorded_frame(self, frame) -> None:
+        """librealsense's thread, playing a recording: keep the frame in order. Waiting for
+        room holds the (not real-time) playback back, so no frame is ever dropped."""
+        frame.keep()
+        queue = self._recorded[frame.profile.stream_type()]
+        with self._arrived:
+            while len(queue) >= RECORDED_QUEUE and not self._closing:
+                self._arrived.wait(_POLL_S)
+            if not self._closing:
+                queue.append(frame)
+                self._arrived.notify_all()
+
+    def _next_recorded(self, deadline: float):
+        """A recording's next depth and colour frames of the same moment, as one frameset.
+        Paired here in order by their times: librealsense's syncer lets a stream's first
+        frames go alone or paired depending on its threads' timing, and a replay must give
+        the same frames every time."""
+        r = rs()
+        depth, colour = self._recorded[r.stream.depth], self._recorded[r.stream.color]
+        while True:
+            fault = self._notified
+            if fault:
+                self._close()
+                raise DeviceFault(f"{self.name}: {fault}")
+            with self._arrived:
+                while depth and colour:
+                    t_depth, t_colour = depth[0].get_timestamp(), colour[0].get_timestamp()
+                    if abs(t_depth - t_colour) <= self._half_period_ms:
+                        pair = depth.popleft(), colour.popleft()
+                        self._arrived.notify_all()
+                        break
+                    (depth if t_depth < t_colour else colour).popleft()  # a frame alone
+                    self._arrived.notify_all()
+                else:
+                    pair = None
+                    if time.monotonic() < deadline:
+                        self._arrived.wait(_POLL_S)
+            if pair is not None:
+                for frame in pair:
+                    self._composer.invoke(frame)
+                ok, composite = self._composed.try_wait_for_frame(int(1000 * self.timeout_s))
+                if ok:
+                    return composite.as_frameset()
+            elif not depth and not colour and self._at_end():
+                self._reopen()  # the end of a recording: from its start again
+                depth = self._recorded[r.stream.depth]
+                colour = self._recorded[r.stream.color]
+            elif time.monotonic() >= deadline:
+                self._close()
+                raise DeviceFault(f"{self.name}: no answer within {self.timeout_s:.1f} s (no "
+                                  f"frames from {self.source.description})")
+
+    def _pair(self, frames):
+        """A frameset of depth and colour from two the syncer let go of one by one (it does,
+        racily, before it has seen both streams), if their times match: a stream's first
+        frame is then not lost, so a recording plays back exactly what was captured."""
+        frame = frames[0]
+        frame.keep()
+        stream = frame.profile.stream_type()
+        other = next((f for s, f in self._singles.items() if s != stream), None)
+        if other is None or abs(other.get_timestamp() - frame.get_timestamp()) > 500 / self.fps:
+            self._singles = {stream: frame}
+            return None
+        self._singles = {}
+        self._composer.invoke(frame)
+        self._composer.invoke(other)
+        ok, composite = self._composed.try_wait_for_frame(int(1000 * self.timeout_s))
+        return composite.as_frameset() if ok else None
+
+    def _compose(self, frame, source) -> None:
+        """The processing block of ``_pair``: every second frame, the two as one frameset."""
+        frame.keep()
+        self._pending.append(frame)
+        if len(self._pending) == 2:
+            source.frame_ready(source.allocate_composite_frame(self._pending))
+            self._pending = []
 
     def _at_end(self) -> bool:
         r = rs()
