@@ -3,7 +3,10 @@
 The camera's two sensors (stereo depth, RGB) are opened at the configured resolution and
 rate and started into one ``rs.syncer``; each frameset is aligned to colour (``rs.align``),
 so depth pixel (v, u) lies on colour pixel (v, u) and the colour stream's intrinsics serve
-both. Depth comes out in metres by the device's own depth scale.
+both. Depth comes out in metres by the device's own depth scale. A recording is played not in
+real time and paired here, in order, by the frames' times (the syncer pairs a stream's first
+frames or not depending on its threads' timing): every capture() gets the next frame, the
+same ones on every replay.
 
 Where the device comes from is a ``Source``: a USB camera by serial number (``UsbSource``),
 a recorded session (``PlaybackSource``, a ``.db3``/``.bag`` file) or the simulated twin
