@@ -124,6 +124,8 @@ class MujocoWorld:
             self.segment_mocap = [m.body(n).mocapid[0] for n, *_ in PERSON_SEGMENTS]
             self.segment_geom = [m.geom(n).id for n, *_ in PERSON_SEGMENTS]
             self._synced: tuple[np.ndarray, np.ndarray] | None = None
+            self._segments_posed = False
+            self._mat = np.zeros(9)
             self.object_bodies = [m.body(f"obj{i}").id for i in range(len(scene.objects))]
             self.object_masses = [float(m.body_subtreemass[b]) for b in self.object_bodies]
             robot_root = m.body("fr3_link0").id
@@ -476,11 +478,21 @@ class MujocoWorld:
         h, d = self.human, self.data
         if self._synced is not None and np.array_equal(self._synced[0], h.body) and \
                 np.array_equal(self._synced[1], h.hand):
-            return  # nobody moved: the segments are where they were
+            return  # nobody moved
         self._synced = (h.body.copy(), h.hand.copy())
         d.mocap_pos[self.human_body_mocap] = h.body
         d.mocap_pos[self.human_hand_mocap] = h.hand
-        for mocap, geom, (a, b) in zip(self.segment_mocap, self.segment_geom, h.segments()):
+        self._segments_posed = False  # the arms follow at the next render (only a camera sees them)
+
+    def _pose_segments(self) -> None:
+        """The arms' segments where the person's arms now are: before a render, not every
+        step (they collide with nothing; posing them costs 0.25 ms)."""
+        if self._segments_posed:
+            return
+        self._segments_posed = True
+        d = self.data
+        for mocap, geom, (a, b) in zip(self.segment_mocap, self.segment_geom,
+                                       self.human.segments()):
             d.mocap_pos[mocap] = (a + b) / 2
             axis = b - a
             length = float(np.linalg.norm(axis))
@@ -488,8 +500,14 @@ class MujocoWorld:
                 u = axis / length
                 q = np.array([1.0 + u[2], -u[1], u[0], 0.0])
                 n = float(np.linalg.norm(q))
-                d.mocap_quat[mocap] = q / n if n > 1e-6 else (0.0, 1.0, 0.0, 0.0)
+                q = q / n if n > 1e-6 else np.array([0.0, 1.0, 0.0, 0.0])
+                d.mocap_quat[mocap] = q
                 self.model.geom_size[geom][1] = length / 2
+                mujoco.mju_quat2Mat(self._mat, q)
+                d.geom_xmat[geom] = self._mat
+            # drawn from geom_xpos now (the next step computes the same from the mocap pose);
+            # the rest of the state is left as the step made it
+            d.geom_xpos[geom] = d.mocap_pos[mocap]
 
     def _apply_grip(self) -> None:
         d = self.data
@@ -528,6 +546,7 @@ class MujocoWorld:
         if key not in self._renderers:
             self._renderers[key] = mujoco.Renderer(self.model, height, width)
         r = self._renderers[key]
+        self._pose_segments()
         if camera == PERSON_CAMERA.name:  # the arm drawn by its collision meshes: 8 ms, not 45
             if not hasattr(self, "_coarse"):
                 self._coarse = mujoco.MjvOption()
