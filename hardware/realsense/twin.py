@@ -12,7 +12,8 @@ repeatable and a frame shows the world at the moment of ``capture()``.
 Faults the world injects for the device (``world.inject_fault(name, ...)``) act as on a real
 camera: ``silent`` sends no more frames; any other is reported with that text, as a camera's
 error notification is (librealsense 2.59 does not pass a software sensor's notifications on,
-so ``TwinSource.fault`` tells the driver). ``unplug()`` / ``replug()`` take the device away and bring a new one back.
+so ``TwinSource.fault`` tells the driver). ``unplug()`` / ``replug()`` take the device away
+and bring a new one back.
 """
 
 from __future__ import annotations
