@@ -29,6 +29,7 @@ No py_trees here, no behaviours: this is the hardware layer.
 from __future__ import annotations
 
 import functools
+import importlib
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -285,6 +286,12 @@ class CameraHumanSensor(HumanSensor):
     def connect(self) -> None:
         if not self.camera.is_connected:
             self.camera.connect()
+        # the first frame is not the one to pay for loading these (0.5 s)
+        for module in ("scipy.ndimage", "scipy.spatial"):
+            importlib.import_module(module)
+
+        if self.arm is not None:
+            robot_shape()
         self._connected = True
 
     def disconnect(self) -> None:
@@ -302,8 +309,13 @@ class CameraHumanSensor(HumanSensor):
         if self._state is None or now - self._frame_at >= self.period_s - 1e-9:
             started = time.perf_counter()
             frame = self.camera.capture()
-            q = self.arm.joint_state().position if self.arm is not None else None
-            width = self.gripper.width() if self.gripper is not None else 0.08
+            # the arm left out where its joint state is known (hw check reads one device
+            # at a time: the arm is not connected then)
+            arm = self.arm if self.arm is not None and self.arm.is_connected else None
+            q = arm.joint_state().position if arm is not None else None
+            hand = self.gripper if self.gripper is not None and self.gripper.is_connected \
+                else None
+            width = hand.width() if hand is not None else 0.08
             captured = time.perf_counter()
             est = track(frame, self.params, q, width)
             self.last_capture_s = captured - started

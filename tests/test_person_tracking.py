@@ -80,7 +80,9 @@ def test_the_camera_profile_validates_and_a_bad_tracker_config_is_one_line(tmp_p
 
 
 def test_an_acceptance_scenario_passes_on_sim_seen(tmp_path):
-    scenario = load_scenario(SHARED / "scenarios" / "delivered_red_cup.yaml")
+    """The person steps close while the object is carried: the tracked person, walking, gets
+    it (the whole set: handover run --profile sim_seen --scenario scenarios/)."""
+    scenario = load_scenario(SHARED / "scenarios" / "human_walks_close.yaml")
     summary = run_scenario(scenario, load_profile("sim_seen"), record_dir=tmp_path)
     assert summary["outcome"] == scenario.expect_outcome == "delivered", summary.get("reason")
     assert summary["passed"] and summary["release_latency_ms"] < 100
