@@ -15,8 +15,10 @@ Two parts, both on held-out seeds:
   latency), with their wall times.
 
 Errors count frames where the person's body is within 2 m of the robot's base. Seeds
-8000-8499 are the tuning half (the hand's set-back and drop were chosen on 8000-8019);
-the runs use 8500 on, the standing people 8800 on. ``HANDOVER_BENCH_TRACKING_RUNS`` (default
+8000-8499 are the tuning half (the tracker was tuned on runs 8000-8005 and standing people
+8300-8359: the hand's set-back and drop, joining an arm seen apart, the table's edges; a hand
+put at the gripper when the arm ends there was tried and dropped, hand p95 5.9 -> 7.7 cm);
+the runs use 8500 on, the standing people 8800 on, held out. ``HANDOVER_BENCH_TRACKING_RUNS`` (default
 16) and ``HANDOVER_BENCH_TRACKING_STANDING`` (default 120) set the counts;
 ``HANDOVER_BENCH_TRACKING_HALF=tuning`` runs the tuning seeds instead.
 """
