@@ -52,6 +52,7 @@ devices:
       fps: 30
       calibration: lab_person_camera.json   # its pose in the base frame (see the README)
     rate_hz: 15
+    stride: 2                           # every 2nd pixel of 640x480: 8 ms a frame, as accurate
     table_x_m: [0.10, 1.00]             # the table top in the base frame (m): measure yours
     table_y_m: [-0.65, 0.65]
     table_z_m: 0.0

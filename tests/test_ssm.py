@@ -134,10 +134,16 @@ def capsules(parts):
     return [Capsule(a, b, r) for a, b, r in parts]
 
 
+def at_side(body) -> np.ndarray:
+    """A hand hanging at the side of a 1.75 m person standing at ``body`` (floor at -0.75)."""
+    return np.asarray(body, dtype=float) + [0.0, 0.25, 0.06]
+
+
 def test_the_nearest_body_region_is_where_the_arm_comes_closest():
     robot = capsules(link_capsules(np.array(HOME_Q)))
     # a person standing 0.8 m in front of the arm, hand at their side: the trunk is nearest
-    person = person_capsules(np.array([1.1, 0.0, 0.0]), None, height_m=1.75, floor_z=-0.75)
+    person = person_capsules(np.array([1.1, 0.0, 0.0]), at_side([1.1, 0.0, 0.0]),
+                             height_m=1.75, floor_z=-0.75)
     near = closest_part(robot, person)
     assert near.region.name in ("pelvis", "abdomen", "chest")
     assert 0.5 < near.distance_m < 0.7
@@ -147,13 +153,18 @@ def test_the_nearest_body_region_is_where_the_arm_comes_closest():
     reached = closest_part(robot, person)
     assert reached.region.name == "hand and fingers"
     assert reached.distance_m < near.distance_m
+    # a hand the camera does not see may be anywhere within reach: nearer than either
+    hidden = closest_part(robot, person_capsules(np.array([1.1, 0.0, 0.0]), None, 1.75, -0.75))
+    assert hidden.region.name == "hand and fingers"
+    assert hidden.distance_m < reached.distance_m
 
 
 def test_the_arms_links_count_not_only_the_tcp():
     """A person beside the shoulder is close to the arm though far from the TCP."""
     q = np.array(HOME_Q)
     robot = capsules(link_capsules(q))
-    beside = person_capsules(np.array([-0.2, 0.45, 0.0]), None, 1.75, -0.75)
+    beside = person_capsules(np.array([-0.2, 0.45, 0.0]), at_side([-0.2, 0.45, 0.0]), 1.75,
+                             -0.75)
     tcp = link_capsules(q)[-1][1]
     tcp_only = closest_part([Capsule(tcp, tcp, 0.0)], beside)
     assert closest_part(robot, beside).distance_m < tcp_only.distance_m - 0.1
@@ -161,7 +172,7 @@ def test_the_arms_links_count_not_only_the_tcp():
 
 def test_a_held_object_extends_the_arm():
     q = np.array(HOME_Q)
-    person = person_capsules(np.array([0.75, 0.0, 0.0]), None, 1.75, -0.75)
+    person = person_capsules(np.array([0.75, 0.0, 0.0]), at_side([0.75, 0.0, 0.0]), 1.75, -0.75)
     bare = closest_part(capsules(link_capsules(q)), person).distance_m
     held = closest_part(capsules(link_capsules(q, held_radius_m=0.06)), person).distance_m
     assert held <= bare

@@ -109,18 +109,26 @@ ARM_RADIUS_M = 0.05
 HAND_RADIUS_M = 0.06
 SHOULDER_HEIGHT = 0.82  # of the standing height
 SHOULDER_OUT_M = 0.19  # from the body's axis to a shoulder joint
+ARM_REACH_M = 0.75  # shoulder to fingertips: where a hand that is not seen may be
 
 
 def person_capsules(body: np.ndarray, hand: np.ndarray | None, height_m: float,
                     floor_z: float) -> list[tuple[Capsule, BodyRegion]]:
     """The person as capsules labelled with their body region: the trunk in height spans, the
-    arm from the nearer shoulder to the hand, and the hand."""
+    arm from the nearer shoulder to the hand, and the hand. A hand that is not known (a camera
+    does not see it behind the object it reaches for) may be anywhere within reach: a ball
+    of the arm's reach around the shoulders, labelled the hand (of the arm's regions, the one
+    with the lowest force limit)."""
     axis = np.array([body[0], body[1], floor_z])
     parts = []
     for lo, hi, name in BODY_SPANS:
         a, b = axis + [0, 0, lo * height_m], axis + [0, 0, hi * height_m]
         parts.append((Capsule(a, b, TRUNK_RADIUS_M), REGIONS[name]))
-    if hand is not None:
+    if hand is None:
+        shoulders = axis + [0, 0, SHOULDER_HEIGHT * height_m]
+        parts.append((Capsule(shoulders, shoulders, SHOULDER_OUT_M + ARM_REACH_M),
+                      REGIONS["hand and fingers"]))
+    else:
         hand = np.asarray(hand, dtype=float)
         side = hand[:2] - axis[:2]
         side = side / max(float(np.linalg.norm(side)), 1e-6) * SHOULDER_OUT_M
