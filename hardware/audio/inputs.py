@@ -29,6 +29,8 @@ from hardware.interfaces import (
     SpeechInput,
 )
 
+SPOT_OPEN_TIMEOUT_S = 2.0  # the stop spotter's capture opens within this, or says why later
+
 Clock = Callable[[], float]
 
 
@@ -394,10 +396,13 @@ class MicrophoneSpeechInput(_Base):
 
         index, _, rate = self._device
         source = SoundDeviceSource(self._sd, index, rate)
-        thread = threading.Thread(target=self._spot, args=(source, rate), daemon=True,
+        opened = threading.Event()
+        thread = threading.Thread(target=self._spot, args=(source, rate, opened), daemon=True,
                                   name="stop spotter")
         self._between = (source, thread)
         thread.start()
+        # from here on a stop is heard: a word said as this returns is not half missed
+        opened.wait(SPOT_OPEN_TIMEOUT_S)
 
     def _end_spotting(self) -> None:
         if self._between is not None:
@@ -406,13 +411,14 @@ class MicrophoneSpeechInput(_Base):
             source.stop()
             thread.join(5.0)
 
-    def _spot(self, source, rate: int) -> None:
+    def _spot(self, source, rate: int, opened: threading.Event) -> None:
         import numpy as np
 
         hop = int(SPOT_HOP_S * rate)
         stream = self._spotter.stream()
         try:
             with source:
+                opened.set()
                 while True:
                     chunk = np.frombuffer(source.read(hop), "<i2")
                     loud = float(np.sqrt(np.mean(chunk.astype(float) ** 2)))
@@ -425,6 +431,8 @@ class MicrophoneSpeechInput(_Base):
                         self._stop_heard(heard)
         except HardwareError:
             return  # stopped for a listen, or the device went quiet: the next listen says so
+        finally:
+            opened.set()
 
     def read(self) -> dict:
         self._check()
