@@ -286,10 +286,10 @@ def test_ft_sensor_reads_the_held_objects_weight(make_hal, backend):
         assert 0 <= hal.now() - wrench.stamp_s < 0.1
 
 
-@pytest.mark.parametrize("backend", BACKENDS)
-def test_camera_depth_matches_the_table_within_5_mm(make_hal, backend):
-    hal = make_hal(backend, objects=[BOX])
-    frame = hal.camera.capture()
+def assert_depth_matches_the_table(frame, box: ObjectPlacement) -> None:
+    """The HAL camera contract on a frame of the table camera with a 6 cm ``box`` on the table:
+    depth back-projected with the frame's intrinsics and pose lies on the table top within
+    5 mm, and the box's top is seen where its centre projects."""
     k = frame.intrinsics
     assert frame.rgb.shape == (k.height, k.width, 3) and frame.depth.shape == (k.height, k.width)
     v, u = np.mgrid[0:k.height, 0:k.width]
@@ -300,11 +300,16 @@ def test_camera_depth_matches_the_table_within_5_mm(make_hal, backend):
         (np.abs(pts[:, 2]) < 0.02)
     assert on_table.sum() > 20000
     assert np.median(np.abs(pts[on_table, 2])) < 0.005
-    # the top of the 6 cm box, seen where its centre projects
-    top = np.array([BOX.x, BOX.y, 0.06, 1.0])
+    top = np.array([box.x, box.y, 0.06, 1.0])
     cam = np.linalg.inv(frame.camera_pose) @ top
     u0, v0 = int(round(k.fx * cam[0] / cam[2] + k.cx)), int(round(k.fy * cam[1] / cam[2] + k.cy))
     assert frame.depth[v0, u0] == pytest.approx(cam[2], abs=0.005)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_camera_depth_matches_the_table_within_5_mm(make_hal, backend):
+    hal = make_hal(backend, objects=[BOX])
+    assert_depth_matches_the_table(hal.camera.capture(), BOX)
 
 
 @pytest.mark.parametrize("backend", BACKENDS)

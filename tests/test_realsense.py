@@ -12,6 +12,7 @@ import time
 import numpy as np
 import pytest
 import yaml
+from test_hal_conformance import assert_depth_matches_the_table
 
 from hardware.config import ConfigError, validate
 from hardware.devices_config import BuildContext, Devices
@@ -71,20 +72,8 @@ def camera(hal):
 
 def test_depth_aligned_to_colour_matches_the_table_within_5_mm(hal, camera):
     frame = camera.capture()
+    assert_depth_matches_the_table(frame, BOX)
     k = frame.intrinsics
-    assert frame.rgb.shape == (k.height, k.width, 3) and frame.depth.shape == (k.height, k.width)
-    v, u = np.mgrid[0:k.height, 0:k.width]
-    z = frame.depth
-    pts_cam = np.stack(((u - k.cx) / k.fx * z, (v - k.cy) / k.fy * z, z), axis=-1)
-    pts = pts_cam.reshape(-1, 3) @ frame.camera_pose[:3, :3].T + frame.camera_pose[:3, 3]
-    on_table = (np.abs(pts[:, 0] - 0.55) < 0.3) & (np.abs(pts[:, 1]) < 0.4) & \
-        (np.abs(pts[:, 2]) < 0.02)
-    assert on_table.sum() > 20000
-    assert np.median(np.abs(pts[on_table, 2])) < 0.005
-    top = np.array([BOX.x, BOX.y, 0.06, 1.0])  # the top of the 6 cm box
-    cam = np.linalg.inv(frame.camera_pose) @ top
-    u0, v0 = int(round(k.fx * cam[0] / cam[2] + k.cx)), int(round(k.fy * cam[1] / cam[2] + k.cy))
-    assert frame.depth[v0, u0] == pytest.approx(cam[2], abs=0.005)
     # what the twin streams is what the world's camera sees, pixel for pixel
     rgb, _ = hal.world.render("table_cam", k.width, k.height)
     assert np.array_equal(frame.rgb, rgb)

@@ -50,7 +50,11 @@ SSM_ONLY = dataclasses.replace(LIMITS, collaboration=("ssm",))
 TICK_S = 0.02
 
 
-def person_at(x: float, y: float, hand=None, t: float = 0.0) -> HumanState:
+def person_at(x: float, y: float, hand="at side", t: float = 0.0) -> HumanState:
+    """A person standing at (x, y), their hand hanging at their side, or where ``hand`` says
+    (None: not seen)."""
+    if isinstance(hand, str):
+        hand = (x, y + 0.25, 0.06)
     return HumanState(np.array([x, y, 0.0]), None if hand is None else np.array(hand),
                       False, t)
 
