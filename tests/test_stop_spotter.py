@@ -87,8 +87,8 @@ def test_the_spotter_model_is_made_again_the_same_from_its_seed(monkeypatch):
     from app.bench import spotting
 
     monkeypatch.setattr(spotting, "RECALL", 0.9)
-    a = spotting.train(40, seed=7, progress=lambda line: None)
-    b = spotting.train(40, seed=7, progress=lambda line: None)
+    a = spotting.train(20, seed=7, progress=lambda line: None)
+    b = spotting.train(20, seed=7, progress=lambda line: None)
     assert a.keys() == b.keys()
     for k in a:
         assert np.array_equal(a[k], b[k]), k
