@@ -96,6 +96,7 @@ def test_a_board_nobody_sees_is_refused_in_one_line_and_nothing_is_written(
          "calibration: field)"),
     (["--real-arm", "--out", "x.json"],
      "camera is a MuJoCo stand-in, which does not see the real arm"),
+    (["--profile", "lab_franka_netft"], "lab_franka_netft.yaml is a template: copy it"),
 ])
 def test_bad_arguments_are_one_line_and_exit_2(args, message, tmp_path, capsys):
     if args[:1] == ["--real-arm"]:  # a real FR3 (never contacted: refused before connecting)

@@ -89,6 +89,8 @@ def uncalibrated(profile, camera: str):
 
 def run_camera(args: argparse.Namespace) -> int:
     profile = load_profile(args.profile)
+    if profile.is_template:  # refused before anything is said of a calibration
+        raise BadInput(profile.template_problem(), prog=PROG)
     target = target_file(profile, args.camera, args.out)
     stream = sys.stderr if args.json else sys.stdout
 
