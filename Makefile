@@ -35,7 +35,7 @@ demo: install
 
 # franky-sim paces itself in real time: its quick set runs first, alone and one at a time
 # (-n 0); then the rest of the suite on every core (pytest-xdist, -n auto in pyproject.toml).
-# test-twins runs every other franky-sim test (about 8 minutes); CI runs both.
+# test-twins runs every other franky-sim test (about 10 minutes); CI runs both.
 test: install
 	$(BIN)/lint-imports --no-cache
 	$(BIN)/python -m pytest -n 0 -m "franky_sim and not slow"

@@ -19,14 +19,14 @@ netguard.install_guard()
 
 
 # The franky-sim tests `make test` runs: connect and check every device, the contact-force
-# guard, a starved control loop, a device that stops answering, a whole hand-over and the
-# e-stop. `make test-twins` runs them all (a paused motion, speed caps ... too).
+# guard, a starved control loop, a device that stops answering and the e-stop scenario.
+# `make test-twins` runs them all (the whole hand-over, 70 s in real time, a paused motion,
+# speed caps ... too); CI runs both.
 QUICK_TWIN_TESTS = (
     "test_franka_sim_profile_hw_check_reads_arm_hand_and_netft",
     "test_a_control_loop_that_misses_its_deadlines_stops_the_arm_like_an_fr3",
     "test_the_contact_force_guard_stops_the_arm_within_a_tick[franka]",
     "test_a_device_that_stops_answering_raises_device_fault_in_bounded_time[arm-franka]",
-    "test_acceptance_scenario_outcome[delivered_red_cup-franka_sim]",
     "test_acceptance_scenario_outcome[estop-franka_sim]",
 )
 
