@@ -34,12 +34,13 @@ demo: install
 	$(BIN)/handover run --profile sim --scenario scenarios/delivered_red_cup.yaml
 
 # franky-sim paces itself in real time: its quick set runs first, alone and one at a time
-# (-n 0); then the rest of the suite on every core (pytest-xdist, -n auto in pyproject.toml).
+# (-n 0); then the rest of the suite on every core (pytest-xdist, -n auto in pyproject.toml;
+# work stealing: an idle core takes tests queued for the other, so no long test ends alone).
 # test-twins runs every other franky-sim test (about 10 minutes); CI runs both.
 test: install
 	$(BIN)/lint-imports --no-cache
 	$(BIN)/python -m pytest -n 0 -m "franky_sim and not slow"
-	$(BIN)/python -m pytest -m "not franky_sim"
+	$(BIN)/python -m pytest -m "not franky_sim" --dist worksteal
 
 test-twins: install
 	$(BIN)/python -m pytest -n 0 -m "franky_sim and slow"
