@@ -312,7 +312,10 @@ def _camera_pose(config: Any, ctx: BuildContext, default: Callable | None = None
 
     device = ctx.owner or config.kind  # a person sensor's camera is calibrated as "human"
     where = f"devices.{device}.{'person_camera.' if ctx.owner else ''}calibration"
-    calibration = load(config.calibration)
+    try:
+        calibration = load(config.calibration)
+    except ConfigError as exc:
+        raise ConfigError(f"{where}: {exc}") from None
     if calibration.camera != device:
         raise ConfigError(f"{where}: {config.calibration} calibrates the "
                           f"{calibration.camera}, not the {device}")

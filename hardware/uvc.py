@@ -87,6 +87,8 @@ class UvcCamera(Camera):
             return
         import cv2
 
+        # the driver says what failed, in one line: OpenCV's own warnings would come first
+        cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
         if isinstance(self.device, str) and not self._is_file and not Path(self.device).exists():
             raise ConnectionFailed(f"{self.name}: no such camera or video file {self.device}")
         capture = cv2.VideoCapture(self.device)
